@@ -1,0 +1,49 @@
+"""octarm_app: dynamics of a planar, 3-section, extensible continuum arm.
+
+The model is that of Tatlicioglu, Walker and Dawson (ICRA 2007),
+M(q) q'' + V(q, q') q' = tau with q = [d1, d2, d3, k1, k2, k3], as specified
+in MODEL.md (see docs/model.md). Kernels are Numba-compiled; the browser app
+(``octarm-app``) runs them live.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .model import (
+    backbone,
+    bias_forces,
+    coriolis_matrix,
+    energy,
+    forward_dynamics,
+    generalized_forces,
+    mass_matrix,
+    mass_matrix_derivatives,
+    tip_pose,
+)
+from .params import MIN_SECTION_LENGTH, ArmParams
+from .schedule import Schedule, Segment
+from .simulate import SimulationError, Trajectory, simulate
+
+try:
+    __version__ = version("octarm_app")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.0.0+unknown"
+
+__all__ = [
+    "MIN_SECTION_LENGTH",
+    "ArmParams",
+    "Schedule",
+    "Segment",
+    "SimulationError",
+    "Trajectory",
+    "__version__",
+    "backbone",
+    "bias_forces",
+    "coriolis_matrix",
+    "energy",
+    "forward_dynamics",
+    "generalized_forces",
+    "mass_matrix",
+    "mass_matrix_derivatives",
+    "simulate",
+    "tip_pose",
+]

@@ -1,0 +1,1 @@
+"""File formats: trajectory CSV with its JSON sidecar, preset files."""

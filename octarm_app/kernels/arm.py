@@ -1,0 +1,453 @@
+"""Numba kernels of the arm model: geometry, mass matrix, bias and generalized forces.
+
+Everything here is a pure function on float arrays (no Python objects, no I/O),
+compiled with ``nogil=True`` so that the browser app can run it in a thread
+beside its web server. The equations are those of MODEL.md; `docs/model.md`
+maps each one to the function below that implements it.
+
+Conventions (MODEL.md, Geometry):
+    q = [d1, d2, d3, k1, k2, k3]; section i has bending angle theta_i = k_i d_i,
+    start heading phi_i = theta_1 + ... + theta_(i-1), start point P_i, and a
+    material point at u in [0, 1] sits at
+        p(i, u) = P_i + R(phi_i) w_i(u),   w_i(u) = d_i u [S(u theta_i), C(u theta_i)]
+    in the (x, z) plane, with S(a) = sin(a)/a and C(a) = (1 - cos a)/a.
+
+The kinetic energy integrals over u use Gauss-Legendre quadrature
+(`N_NODES` nodes per section). All kernels accept complex128 ``q`` too: the
+complex-step derivative of `arm_terms` gives dM/dq to machine precision, which
+`mass_matrix_derivatives` and `coriolis_matrix` use.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .layout import (
+    N_DOF,
+    P_DAMPING,
+    P_GRAVITY,
+    P_MASS,
+    P_RADIUS,
+    P_REST,
+    P_SECTION_MASS,
+    P_STIFFNESS,
+    P_UNIFORM,
+)
+
+N_NODES = 10  # Gauss-Legendre nodes per section: ~1e-15 relative in M for |theta_i| <= 2 pi
+_x, _w = np.polynomial.legendre.leggauss(N_NODES)
+GL_U = 0.5 * (_x + 1.0)
+GL_W = 0.5 * _w
+
+# Columns of the Jacobian that section i (0-based) depends on: d_0, k_0, ..., d_i, k_i.
+ACTIVE = np.array([0, 3, 1, 4, 2, 5])
+
+# Below this |a| the arc integrals E_n(a) use their Taylor series; above, the
+# closed forms, whose cancellation error at |a| = 0.5 is ~1e-15 relative.
+SERIES_RADIUS = 0.5
+_N_TERMS = 8  # series error below 1e-19 for |a| < 0.5
+
+
+def _series_coefficients():
+    """Taylor coefficients of E_n(a) = int_0^1 t^n exp(i t a) dt, n = 0, 1, 2.
+
+    E_n(a) = sum_m (i a)^m / (m! (m + n + 1)); even m give the real part (in a^2),
+    odd m the imaginary part (a times a series in a^2).
+    """
+    re = np.zeros((3, _N_TERMS))
+    im = np.zeros((3, _N_TERMS))
+    for n in range(3):
+        for j in range(_N_TERMS):
+            sign = -1.0 if j % 2 else 1.0
+            re[n, j] = sign / (math.factorial(2 * j) * (2 * j + n + 1))
+            im[n, j] = sign / (math.factorial(2 * j + 1) * (2 * j + n + 2))
+    return re, im
+
+
+SERIES_RE, SERIES_IM = _series_coefficients()
+
+
+@njit(cache=True, nogil=True)
+def _horner(coeffs, n, x2):
+    acc = coeffs[n, _N_TERMS - 1] * x2
+    for j in range(_N_TERMS - 2, 0, -1):
+        acc = (acc + coeffs[n, j]) * x2
+    return acc + coeffs[n, 0]
+
+
+@njit(cache=True, nogil=True)
+def arc_functions(a):
+    """cos a, sin a and the arc integrals S, C, S', C', S'', C'' at angle ``a``.
+
+    S + iC = E_0, C' - iS' = E_1 and -(S'' + iC'') = E_2, with
+    E_n(a) = int_0^1 t^n exp(i t a) dt. Entire functions: series near a = 0,
+    closed forms (E_n = (exp(ia) - n E_(n-1)) / (ia)) elsewhere, so a = 0 is
+    an ordinary point (MODEL.md, Geometry).
+    """
+    c = np.cos(a)
+    s = np.sin(a)
+    if abs(a) < SERIES_RADIUS:
+        a2 = a * a
+        e0r = _horner(SERIES_RE, 0, a2)
+        e0i = a * _horner(SERIES_IM, 0, a2)
+        e1r = _horner(SERIES_RE, 1, a2)
+        e1i = a * _horner(SERIES_IM, 1, a2)
+        e2r = _horner(SERIES_RE, 2, a2)
+        e2i = a * _horner(SERIES_IM, 2, a2)
+    else:
+        e0r = s / a
+        e0i = (1.0 - c) / a
+        e1r = (s - e0i) / a
+        e1i = (e0r - c) / a
+        e2r = (s - 2.0 * e1i) / a
+        e2i = (2.0 * e1r - c) / a
+    return c, s, e0r, e0i, -e1i, e1r, -e2r, -e2i
+
+
+@njit(cache=True, nogil=True)
+def _local_point(u, d, k, dd, kd):
+    """Position and time derivatives of w_i(u) in the section's start frame.
+
+    Returns (w, dw/dd, dw/dk, w', w'' at q'' = 0, cos(u theta), sin(u theta)),
+    each 2-vector as two scalars (x, z).
+    """
+    c, s, S, C, Sp, Cp, Spp, Cpp = arc_functions(u * k * d)
+    u2d2 = u * u * d * d
+    wx = d * u * S
+    wz = d * u * C
+    wdx = u * c  # dw/dd: tangent scaled by u
+    wdz = u * s
+    wkx = u2d2 * Sp  # dw/dk
+    wkz = u2d2 * Cp
+    wdotx = wdx * dd + wkx * kd
+    wdotz = wdz * dd + wkz * kd
+    # w'' = w_dd dd^2 + 2 w_dk dd kd + w_kk kd^2, with w_dd = u^2 k perp(e),
+    # w_dk = u^2 d perp(e), w_kk = u^3 d^3 [S'', C''].
+    tang = u * u * (k * dd * dd + 2.0 * d * dd * kd)
+    curv = u2d2 * u * d * kd * kd
+    waccx = -tang * s + curv * Spp
+    waccz = tang * c + curv * Cpp
+    return wx, wz, wdx, wdz, wkx, wkz, wdotx, wdotz, waccx, waccz
+
+
+@njit(cache=True, nogil=True, fastmath={"contract", "reassoc"})
+def arm_terms(q, qd, pvec, M, h, G):
+    """Mass matrix, bias force and gravity force at (q, q'); returns the gravity potential.
+
+    Fills ``M`` (6x6) with M(q), ``h`` (6) with V(q, q') q' (the Euler-Lagrange
+    bias, equal to the Christoffel form of MODEL.md) and ``G`` (6) with the
+    gravity term G(q) = dU_g/dq. Returns U_g = -sum_i m_i int g . p du [J].
+
+    Per quadrature node the kernel builds the point's Jacobians Jp (2x6) and
+    Jphi (1x6), its velocity and its acceleration at q'' = 0, and accumulates
+    M += m_i w (Jp^T Jp + r^2/4 Jphi^T Jphi) and h += m_i w J^T (bias accel.).
+    With uniform mass the weights m_i = m d_i / d depend on q, which adds
+    sum_i [m_i' (M_i q') - 1/2 (dm_i/dq) q'^T M_i q'] to h (MODEL.md, Energy).
+    """
+    dtype_zero = M[0, 0] * 0.0
+    for a in range(N_DOF):
+        h[a] = dtype_zero
+        G[a] = dtype_zero
+        for b in range(N_DOF):
+            M[a, b] = dtype_zero
+    uniform = pvec[P_UNIFORM] != 0.0
+    mass = pvec[P_MASS]
+    r2q = 0.25 * pvec[P_RADIUS] * pvec[P_RADIUS]
+    gx = pvec[P_GRAVITY]
+    gz = pvec[P_GRAVITY + 1]
+    length = q[0] + q[1] + q[2]
+    length_dot = qd[0] + qd[1] + qd[2]
+
+    # Rows: Jp_x, Jp_z, Jphi; then per earlier section l: the u = 1 columns
+    # R dw/dd, R dw/dk and the pivot P_(l+1) about which its bending turns
+    # everything beyond it.
+    work = np.zeros((9, N_DOF), dtype=M.dtype)
+    jx, jz, jf = work[0], work[1], work[2]
+    cdx, cdz, ckx, ckz, pvx, pvz = work[3], work[4], work[5], work[6], work[7], work[8]
+
+    px = pz = vx = vz = ax = az = dtype_zero  # P_i, its velocity and bias acceleration
+    phi = phid = phidd = dtype_zero  # heading at P_i and its derivatives
+    potential = dtype_zero
+    for i in range(3):
+        d = q[i]
+        k = q[3 + i]
+        dd = qd[i]
+        kd = qd[3 + i]
+        if uniform:
+            mi = mass * d / length
+            mi_dot = mass * (dd / length - d * length_dot / (length * length))
+        else:
+            mi = pvec[P_SECTION_MASS + i] + dtype_zero
+            mi_dot = dtype_zero
+        cphi = np.cos(phi)
+        sphi = np.sin(phi)
+        theta_dot = kd * d + k * dd
+        n_act = 2 * (i + 1)
+        kinetic_i = dtype_zero  # int |v|^2 + r^2/4 omega^2 du (unit mass)
+        gravity_i = dtype_zero  # int g . p du
+        for node in range(N_NODES + 1):
+            last = node == N_NODES
+            u = 1.0 if last else GL_U[node]
+            wx, wz, wdx, wdz, wkx, wkz, wdotx, wdotz, waccx, waccz = _local_point(u, d, k, dd, kd)
+            rx = cphi * wx - sphi * wz  # R(phi) w
+            rz = sphi * wx + cphi * wz
+            rdotx = cphi * wdotx - sphi * wdotz
+            rdotz = sphi * wdotx + cphi * wdotz
+            pxn = px + rx
+            pzn = pz + rz
+            vxn = vx - phid * rz + rdotx
+            vzn = vz + phid * rx + rdotz
+            axn = ax - phidd * rz - phid * phid * rx - 2.0 * phid * rdotz + cphi * waccx - sphi * waccz
+            azn = az + phidd * rx - phid * phid * rz + 2.0 * phid * rdotx + sphi * waccx + cphi * waccz
+            if last:
+                cdx[i] = cphi * wdx - sphi * wdz
+                cdz[i] = sphi * wdx + cphi * wdz
+                ckx[i] = cphi * wkx - sphi * wkz
+                ckz[i] = sphi * wkx + cphi * wkz
+                pvx[i] = pxn
+                pvz[i] = pzn
+                px, pz, vx, vz, ax, az = pxn, pzn, vxn, vzn, axn, azn
+                break
+            for l in range(i):
+                ox = pxn - pvx[l]
+                oz = pzn - pvz[l]
+                jx[l] = cdx[l] - q[3 + l] * oz
+                jz[l] = cdz[l] + q[3 + l] * ox
+                jx[3 + l] = ckx[l] - q[l] * oz
+                jz[3 + l] = ckz[l] + q[l] * ox
+                jf[l] = q[3 + l]
+                jf[3 + l] = q[l]
+            jx[i] = cphi * wdx - sphi * wdz
+            jz[i] = sphi * wdx + cphi * wdz
+            jx[3 + i] = cphi * wkx - sphi * wkz
+            jz[3 + i] = sphi * wkx + cphi * wkz
+            jf[i] = u * k
+            jf[3 + i] = u * d
+            omega = phid + u * theta_dot
+            alpha = phidd + 2.0 * u * kd * dd
+            wm = GL_W[node] * mi
+            wmd = GL_W[node] * mi_dot
+            # Per-node force densities, so that each column needs 3 multiply-adds.
+            hx = wm * axn + wmd * vxn
+            hz = wm * azn + wmd * vzn
+            hf = r2q * (wm * alpha + wmd * omega)
+            gxw = -wm * gx
+            gzw = -wm * gz
+            for ia in range(n_act):
+                a = ACTIVE[ia]
+                h[a] += jx[a] * hx + jz[a] * hz + jf[a] * hf
+                G[a] += jx[a] * gxw + jz[a] * gzw
+                sx = wm * jx[a]
+                sz = wm * jz[a]
+                sf = wm * r2q * jf[a]
+                for ib in range(ia + 1):
+                    b = ACTIVE[ib]
+                    M[a, b] += sx * jx[b] + sz * jz[b] + sf * jf[b]
+            kinetic_i += GL_W[node] * (vxn * vxn + vzn * vzn + r2q * omega * omega)
+            gravity_i += GL_W[node] * (gx * pxn + gz * pzn)
+        potential -= mi * gravity_i
+        if uniform:
+            # dm_i/dd_j = m (delta_ij / d - d_i / d^2); curvatures carry no mass.
+            for j in range(3):
+                dmi = mass * ((1.0 if j == i else 0.0) / length - d / (length * length))
+                h[j] -= 0.5 * dmi * kinetic_i
+                G[j] -= dmi * gravity_i
+        phi += k * d
+        phid += theta_dot
+        phidd += 2.0 * kd * dd
+    # ACTIVE ordering fills either triangle; make M symmetric.
+    for a in range(N_DOF):
+        for b in range(a + 1, N_DOF):
+            s = M[a, b] + M[b, a]
+            M[a, b] = s
+            M[b, a] = s
+    return potential
+
+
+@njit(cache=True, nogil=True)
+def cholesky_solve(A, b, x):
+    """Solve A x = b for symmetric positive definite A (overwritten by its factor).
+
+    Returns False, leaving x untouched, if A is not positive definite.
+    """
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        if not s > 0.0:
+            return False
+        ljj = math.sqrt(s)
+        A[j, j] = ljj
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / ljj
+    for i in range(n):  # L y = b
+        s = b[i]
+        for k in range(i):
+            s -= A[i, k] * x[k]
+        x[i] = s / A[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= A[k, i] * x[k]
+        x[i] = s / A[i, i]
+    return True
+
+
+@njit(cache=True, nogil=True)
+def generalized_force(q, qd, tau, pvec, h, G, out):
+    """out = tau - h - D q' - K (q - q0) - G: the right-hand side of M q'' = out."""
+    for j in range(N_DOF):
+        out[j] = (
+            tau[j]
+            - h[j]
+            - pvec[P_DAMPING + j] * qd[j]
+            - pvec[P_STIFFNESS + j] * (q[j] - pvec[P_REST + j])
+            - G[j]
+        )
+
+
+@njit(cache=True, nogil=True)
+def forward_dynamics_into(q, qd, tau, pvec, qdd, M, h, G, rhs):
+    """q'' from M q'' + V q' + D q' + K (q - q0) + G = tau (MODEL.md, Energy).
+
+    ``M``, ``h``, ``G``, ``rhs`` are scratch arrays (6x6, 6, 6, 6) so that
+    integrator loops allocate nothing per step. Returns False if M is not
+    positive definite.
+    """
+    arm_terms(q, qd, pvec, M, h, G)
+    generalized_force(q, qd, tau, pvec, h, G, rhs)
+    return cholesky_solve(M, rhs, qdd)
+
+
+@njit(cache=True, nogil=True)
+def forward_dynamics_kernel(q, qd, tau, pvec, qdd):
+    M = np.empty((N_DOF, N_DOF))
+    h = np.empty(N_DOF)
+    G = np.empty(N_DOF)
+    rhs = np.empty(N_DOF)
+    return forward_dynamics_into(q, qd, tau, pvec, qdd, M, h, G, rhs)
+
+
+@njit(cache=True, nogil=True)
+def energy_kernel(q, qd, pvec):
+    """(kinetic, potential) energy [J]; potential = springs + gravity."""
+    M = np.empty((N_DOF, N_DOF))
+    h = np.empty(N_DOF)
+    G = np.empty(N_DOF)
+    potential = arm_terms(q, qd, pvec, M, h, G)
+    kinetic = 0.0
+    for a in range(N_DOF):
+        for b in range(N_DOF):
+            kinetic += 0.5 * qd[a] * M[a, b] * qd[b]
+        dq = q[a] - pvec[P_REST + a]
+        potential += 0.5 * pvec[P_STIFFNESS + a] * dq * dq
+    return kinetic, potential
+
+
+COMPLEX_STEP = 1e-30
+
+
+@njit(cache=True, nogil=True)
+def mass_matrix_derivatives(q, pvec, dM):
+    """dM[l] = dM/dq_l (6x6x6), by complex-step differentiation of `arm_terms`."""
+    qc = np.empty(N_DOF, dtype=np.complex128)
+    qd0 = np.zeros(N_DOF)
+    Mc = np.empty((N_DOF, N_DOF), dtype=np.complex128)
+    hc = np.empty(N_DOF, dtype=np.complex128)
+    Gc = np.empty(N_DOF, dtype=np.complex128)
+    for l in range(N_DOF):
+        for j in range(N_DOF):
+            qc[j] = q[j]
+        qc[l] += 1j * COMPLEX_STEP
+        arm_terms(qc, qd0, pvec, Mc, hc, Gc)
+        for a in range(N_DOF):
+            for b in range(N_DOF):
+                dM[l, a, b] = Mc[a, b].imag / COMPLEX_STEP
+
+
+@njit(cache=True, nogil=True)
+def coriolis_kernel(q, qd, pvec, V):
+    """Christoffel-form V(q, q') (MODEL.md, Energy): V = (M' + A - A^T) / 2, A = d(M q')/dq."""
+    dM = np.empty((N_DOF, N_DOF, N_DOF))
+    mass_matrix_derivatives(q, pvec, dM)
+    for a in range(N_DOF):
+        for b in range(N_DOF):
+            mdot = 0.0
+            a_ab = 0.0  # d(M q')_a / dq_b
+            a_ba = 0.0  # d(M q')_b / dq_a
+            for l in range(N_DOF):
+                mdot += dM[l, a, b] * qd[l]
+                a_ab += dM[b, a, l] * qd[l]
+                a_ba += dM[a, b, l] * qd[l]
+            V[a, b] = 0.5 * (mdot + a_ab - a_ba)
+
+
+@njit(cache=True, nogil=True)
+def tip_pose_kernel(q):
+    """(x, z, heading) of the tip [m, m, rad]."""
+    px = 0.0
+    pz = 0.0
+    phi = 0.0
+    for i in range(3):
+        d = q[i]
+        theta = q[3 + i] * d
+        _, _, S, C, _, _, _, _ = arc_functions(theta)
+        c = math.cos(phi)
+        s = math.sin(phi)
+        px += d * (c * S - s * C)
+        pz += d * (s * S + c * C)
+        phi += theta
+    return px, pz, phi
+
+
+@njit(cache=True, nogil=True)
+def backbone_kernel(q, out):
+    """Fill out (n, 3) with n backbone points, equally spaced in arc length, base to tip.
+
+    Points are (x, 0, z) in the base frame [m]; section boundaries fall between
+    samples unless the spacing hits them exactly.
+    """
+    n = out.shape[0]
+    total = q[0] + q[1] + q[2]
+    section = 0
+    start = 0.0  # arc length at the start of `section`
+    px = 0.0
+    pz = 0.0
+    phi = 0.0
+    for j in range(n):
+        s_arc = total * j / (n - 1) if n > 1 else 0.0
+        while section < 2 and s_arc > start + q[section]:
+            d = q[section]
+            theta = q[3 + section] * d
+            _, _, S, C, _, _, _, _ = arc_functions(theta)
+            c = math.cos(phi)
+            s = math.sin(phi)
+            px += d * (c * S - s * C)
+            pz += d * (s * S + c * C)
+            phi += theta
+            start += d
+            section += 1
+        d = q[section]
+        u = min(max((s_arc - start) / d, 0.0), 1.0)
+        _, _, S, C, _, _, _, _ = arc_functions(u * q[3 + section] * d)
+        c = math.cos(phi)
+        s = math.sin(phi)
+        out[j, 0] = px + d * u * (c * S - s * C)
+        out[j, 1] = 0.0
+        out[j, 2] = pz + d * u * (s * S + c * C)
+
+
+@njit(cache=True, nogil=True)
+def trajectory_outputs_kernel(q, qd, pvec, out):
+    """Per sample: tip x, tip z [m], tip heading [rad], kinetic, potential energy [J].
+
+    q, qd: (n, 6); out: (n, 5).
+    """
+    for j in range(q.shape[0]):
+        out[j, 0], out[j, 1], out[j, 2] = tip_pose_kernel(q[j])
+        out[j, 3], out[j, 4] = energy_kernel(q[j], qd[j], pvec)

@@ -1,0 +1,283 @@
+"""Numba integrator loops: fixed-step RK4 and adaptive Dormand-Prince 5(4).
+
+The state is y = [q, q'] (12 entries). The inputs tau(t) come from a schedule
+table (`octarm_app.schedule.Schedule.table`), evaluated by `tau_at`, so a
+whole trajectory runs without returning to Python. Each loop stops at the
+first sample where the state fails `state_status` and reports why.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .arm import forward_dynamics_into
+from .layout import (
+    N_DOF,
+    P_MIN_LENGTH,
+    STATUS_MIN_LENGTH,
+    STATUS_NONFINITE,
+    STATUS_NOT_SPD,
+    STATUS_OK,
+    STATUS_STEP_COLLAPSE,
+)
+
+N_STATE = 2 * N_DOF
+
+# Schedule table: one row per segment.
+COL_CHANNEL, COL_KIND, COL_START, COL_END = 0, 1, 2, 3
+COL_VALUE, COL_END_VALUE, COL_AMPLITUDE, COL_FREQUENCY, COL_PHASE, COL_RISE = 4, 5, 6, 7, 8, 9
+N_COLS = 10
+KIND_CONSTANT, KIND_RAMP, KIND_SINE, KIND_SMOOTH_PULSE = 0, 1, 2, 3
+
+
+@njit(cache=True, nogil=True)
+def tau_at(t, table, tau):
+    """Fill tau (6) with the inputs at time t [s]: each segment acts on [start, end)."""
+    for j in range(N_DOF):
+        tau[j] = 0.0
+    for r in range(table.shape[0]):
+        start = table[r, COL_START]
+        end = table[r, COL_END]
+        if t < start or t >= end:
+            continue
+        kind = int(table[r, COL_KIND])
+        value = table[r, COL_VALUE]
+        if kind == KIND_RAMP:
+            value += (table[r, COL_END_VALUE] - value) * (t - start) / (end - start)
+        elif kind == KIND_SINE:
+            phase = 2.0 * math.pi * table[r, COL_FREQUENCY] * (t - start) + table[r, COL_PHASE]
+            value += table[r, COL_AMPLITUDE] * math.sin(phase)
+        elif kind == KIND_SMOOTH_PULSE:
+            rise = table[r, COL_RISE]
+            x = min((t - start) / rise, (end - t) / rise, 1.0) if rise > 0.0 else 1.0
+            value *= x * x * (3.0 - 2.0 * x)
+        tau[int(table[r, COL_CHANNEL])] += value
+
+
+@njit(cache=True, nogil=True)
+def state_status(y, pvec):
+    """STATUS_OK, or why the state y = [q, q'] cannot be integrated further."""
+    for j in range(N_STATE):
+        if not math.isfinite(y[j]):
+            return STATUS_NONFINITE
+    for j in range(3):
+        if y[j] <= pvec[P_MIN_LENGTH]:
+            return STATUS_MIN_LENGTH
+    return STATUS_OK
+
+
+@njit(cache=True, nogil=True)
+def _rhs(t, y, pvec, table, tau, ydot, M, h, G, rhs):
+    """y' = [q', q''] at time t; returns False if M is not positive definite."""
+    tau_at(t, table, tau)
+    for j in range(N_DOF):
+        ydot[j] = y[N_DOF + j]
+    return forward_dynamics_into(y[:N_DOF], y[N_DOF:], tau, pvec, ydot[N_DOF:], M, h, G, rhs)
+
+
+@njit(cache=True, nogil=True)
+def rk4_integrate(y0, t0, dt, n_steps, pvec, table, out_t, out_y, out_tau):
+    """Classical RK4 with fixed step dt [s] for n_steps, recording every step.
+
+    out_t (n_steps+1), out_y (n_steps+1, 12), out_tau (n_steps+1, 6) receive
+    the samples, the initial one first. Returns (samples written, status).
+    """
+    M = np.empty((N_DOF, N_DOF))
+    h = np.empty(N_DOF)
+    G = np.empty(N_DOF)
+    rhs = np.empty(N_DOF)
+    tau = np.empty(N_DOF)
+    k1 = np.empty(N_STATE)
+    k2 = np.empty(N_STATE)
+    k3 = np.empty(N_STATE)
+    k4 = np.empty(N_STATE)
+    y = y0.copy()
+    ytmp = np.empty(N_STATE)
+    status = state_status(y, pvec)
+    out_t[0] = t0
+    out_y[0, :] = y
+    tau_at(t0, table, out_tau[0])
+    if status != STATUS_OK:
+        return 1, status
+    for n in range(n_steps):
+        t = t0 + n * dt
+        ok = _rhs(t, y, pvec, table, tau, k1, M, h, G, rhs)
+        for j in range(N_STATE):
+            ytmp[j] = y[j] + 0.5 * dt * k1[j]
+        ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, tau, k2, M, h, G, rhs)
+        for j in range(N_STATE):
+            ytmp[j] = y[j] + 0.5 * dt * k2[j]
+        ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, tau, k3, M, h, G, rhs)
+        for j in range(N_STATE):
+            ytmp[j] = y[j] + dt * k3[j]
+        ok &= _rhs(t + dt, ytmp, pvec, table, tau, k4, M, h, G, rhs)
+        if not ok:
+            return n + 1, STATUS_NOT_SPD
+        for j in range(N_STATE):
+            y[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        t_next = t0 + (n + 1) * dt
+        status = state_status(y, pvec)
+        if status != STATUS_OK:
+            return n + 1, status
+        out_t[n + 1] = t_next
+        out_y[n + 1, :] = y
+        tau_at(t_next, table, out_tau[n + 1])
+    return n_steps + 1, STATUS_OK
+
+
+# Dormand-Prince 5(4) tableau (Hairer, Norsett, Wanner, "Solving ODEs I", II.5).
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+_A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+        [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+        [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+    ]
+)
+# Difference between the 5th-order weights (row 6 of _A, FSAL) and the 4th-order ones.
+_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+
+# Continuous extension of order 4 (Hairer's DOPRI5 code, CONTD5); k2 has weight 0.
+_D = np.array(
+    [
+        -12715105075 / 11282082432,
+        0.0,
+        87487479700 / 32700410799,
+        -10690763975 / 1880347072,
+        701980252875 / 199316789632,
+        -1453857185 / 822651844,
+        69997945 / 29380423,
+    ]
+)
+
+SAFETY = 0.9
+MIN_FACTOR = 0.2
+MAX_FACTOR = 5.0
+
+
+@njit(cache=True, nogil=True)
+def dp54_integrate(
+    y0, t_out, breaks, pvec, table, rtol, atol, h_init, h_min, max_steps, out_y, out_tau, stats
+):
+    """Adaptive Dormand-Prince 5(4) with error control, sampled at times t_out.
+
+    The step size follows the error estimate alone: samples come from the
+    method's 4th-order continuous extension, so a fine output grid costs no
+    extra steps. Steps end exactly at each time in ``breaks`` (input
+    discontinuities, sorted) and at t_out[-1]; the FSAL stage is re-evaluated
+    after a break. The error norm is the RMS of err / (atol + rtol |y|).
+    stats receives [accepted steps, rejected steps, right-hand-side calls].
+    Returns (samples written, status).
+    """
+    M = np.empty((N_DOF, N_DOF))
+    h = np.empty(N_DOF)
+    G = np.empty(N_DOF)
+    rhs = np.empty(N_DOF)
+    tau = np.empty(N_DOF)
+    k = np.empty((7, N_STATE))
+    dense = np.empty((4, N_STATE))
+    y = y0.copy()
+    ytmp = np.empty(N_STATE)
+    n_out = t_out.shape[0]
+    t_final = t_out[n_out - 1]
+    n_acc = 0
+    n_rej = 0
+    n_f = 0
+    t = t_out[0]
+    out_y[0, :] = y
+    tau_at(t, table, out_tau[0])
+    i_out = 1
+    stats[0] = stats[1] = stats[2] = 0
+    status = state_status(y, pvec)
+    if status != STATUS_OK:
+        return 1, status
+    if not _rhs(t, y, pvec, table, tau, k[0], M, h, G, rhs):
+        return 1, STATUS_NOT_SPD
+    n_f += 1
+    step = h_init
+    i_break = 0
+    while i_break < breaks.shape[0] and breaks[i_break] <= t:
+        i_break += 1
+    while i_out < n_out:
+        if n_acc + n_rej >= max_steps:
+            break
+        t_stop = t_final
+        if i_break < breaks.shape[0] and breaks[i_break] < t_stop:
+            t_stop = breaks[i_break]
+        hit = False
+        step_now = step
+        if t + step_now >= t_stop - 1e-12 * max(1.0, abs(t_stop)):
+            step_now = t_stop - t
+            hit = True
+        ok = True
+        for s in range(1, 7):
+            for j in range(N_STATE):
+                acc = y[j]
+                for r in range(s):
+                    acc += step_now * _A[s, r] * k[r, j]
+                ytmp[j] = acc
+            ok &= _rhs(t + _C[s] * step_now, ytmp, pvec, table, tau, k[s], M, h, G, rhs)
+        n_f += 6
+        # ytmp now holds the 5th-order solution (the last stage point, FSAL).
+        err = 0.0
+        for j in range(N_STATE):
+            e = 0.0
+            for s in range(7):
+                e += _E[s] * k[s, j]
+            scale = atol + rtol * max(abs(y[j]), abs(ytmp[j]))
+            err += (step_now * e / scale) ** 2
+        err = math.sqrt(err / N_STATE)
+        if not ok or not math.isfinite(err):
+            err = 1e10  # reject; shrink and retry
+        if err > 1.0:
+            n_rej += 1
+            step = step_now * max(MIN_FACTOR, SAFETY * err**-0.2)
+            if step < h_min:
+                break
+            continue
+        n_acc += 1
+        status = state_status(ytmp, pvec)
+        if status != STATUS_OK:
+            stats[0], stats[1], stats[2] = n_acc, n_rej, n_f
+            return i_out, status
+        t_new = t_stop if hit else t + step_now
+        for j in range(N_STATE):
+            ydiff = ytmp[j] - y[j]
+            bspl = step_now * k[0, j] - ydiff
+            dense[0, j] = ydiff
+            dense[1, j] = bspl
+            dense[2, j] = ydiff - step_now * k[6, j] - bspl
+            d5 = 0.0
+            for s in range(7):
+                d5 += _D[s] * k[s, j]
+            dense[3, j] = step_now * d5
+        while i_out < n_out and t_out[i_out] <= t_new:
+            theta = (t_out[i_out] - t) / step_now
+            th1 = 1.0 - theta
+            for j in range(N_STATE):
+                out_y[i_out, j] = y[j] + theta * (
+                    dense[0, j] + th1 * (dense[1, j] + theta * (dense[2, j] + th1 * dense[3, j]))
+                )
+            tau_at(t_out[i_out], table, out_tau[i_out])
+            i_out += 1
+        t = t_new
+        for j in range(N_STATE):
+            y[j] = ytmp[j]
+            k[0, j] = k[6, j]
+        if i_break < breaks.shape[0] and t >= breaks[i_break]:
+            while i_break < breaks.shape[0] and breaks[i_break] <= t:
+                i_break += 1
+            _rhs(t, y, pvec, table, tau, k[0], M, h, G, rhs)  # the input jumps here
+            n_f += 1
+        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**-0.2)
+        # A step shortened to land on a break says nothing about the next one.
+        step = max(step, step_now * factor) if hit else step_now * factor
+    stats[0], stats[1], stats[2] = n_acc, n_rej, n_f
+    if i_out < n_out:
+        return i_out, STATUS_STEP_COLLAPSE
+    return n_out, STATUS_OK

@@ -1,0 +1,179 @@
+"""Physical parameters of the arm (MODEL.md, Mass and inertia; Energy and equations of motion)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from .kernels import layout
+
+MIN_SECTION_LENGTH = 0.01  # [m] default smallest admissible section length
+MASS_DISTRIBUTIONS = ("uniform", "per_section")
+DEFAULT_REST_POSE = (0.3, 0.3, 0.3, 0.0, 0.0, 0.0)
+
+
+def _finite_tuple(name: str, value, length: int) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a sequence of {length} numbers, got {value!r}") from None
+    if arr.shape != (length,):
+        raise ValueError(f"{name} must have {length} entries, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return tuple(float(x) for x in arr)
+
+
+def _finite_float(name: str, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite, got {x}")
+    return x
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """Parameters of the planar 3-section arm, SI units.
+
+    The defaults are the paper's model: uniform line density, no springs, no
+    damping, no gravity (a horizontal plane, the paper's Property 4).
+
+    Attributes:
+        mass: total mass m [kg], > 0.
+        radius: cross-section radius r [m], >= 0; slices are thin disks with
+            in-plane rotational inertia rho r^2 / 4 per unit length.
+        mass_distribution: "uniform" (density m / d along the current length,
+            so section i carries m d_i / d) or "per_section" (fixed masses).
+        section_masses: (m_1, m_2, m_3) [kg], each > 0, summing to ``mass``;
+            only for "per_section" (default: mass / 3 each).
+        stiffness: diagonal of the spring matrix K, each >= 0
+            [N/m for d_i, N m^3 for k_i].
+        rest_pose: q0 at which the springs are relaxed [m, m, m, 1/m, 1/m, 1/m];
+            lengths above ``min_length``.
+        damping: diagonal of the viscous damping D, each >= 0
+            [N s/m for d_i, N m^3 s for k_i].
+        gravity: (g_x, g_z) in the plane of motion [m/s^2]; (0, -9.81) is a
+            vertical plane with the arm leaving the base horizontally.
+        min_length: smallest admissible section length [m], > 0; states with a
+            shorter section are refused and stop a simulation.
+    """
+
+    mass: float = 1.0
+    radius: float = 0.03
+    mass_distribution: Literal["uniform", "per_section"] = "uniform"
+    section_masses: tuple[float, float, float] | None = None
+    stiffness: tuple[float, ...] = (0.0,) * 6
+    rest_pose: tuple[float, ...] = DEFAULT_REST_POSE
+    damping: tuple[float, ...] = (0.0,) * 6
+    gravity: tuple[float, float] = (0.0, 0.0)
+    min_length: float = MIN_SECTION_LENGTH
+    _vector: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        mass = _finite_float("mass", self.mass)
+        if mass <= 0:
+            raise ValueError(f"mass must be > 0 kg, got {mass}")
+        radius = _finite_float("radius", self.radius)
+        if radius < 0:
+            raise ValueError(f"radius must be >= 0 m, got {radius}")
+        if self.mass_distribution not in MASS_DISTRIBUTIONS:
+            raise ValueError(
+                f"mass_distribution must be one of {MASS_DISTRIBUTIONS}, got {self.mass_distribution!r}"
+            )
+        min_length = _finite_float("min_length", self.min_length)
+        if min_length <= 0:
+            raise ValueError(f"min_length must be > 0 m, got {min_length}")
+        section_masses = self.section_masses
+        if section_masses is not None:
+            if self.mass_distribution != "per_section":
+                raise ValueError(
+                    "section_masses is only used with mass_distribution='per_section', "
+                    f"got mass_distribution={self.mass_distribution!r}"
+                )
+            section_masses = _finite_tuple("section_masses", section_masses, 3)
+            if min(section_masses) <= 0:
+                raise ValueError(f"section_masses must each be > 0 kg, got {list(section_masses)}")
+            if not math.isclose(sum(section_masses), mass, rel_tol=1e-9):
+                raise ValueError(
+                    f"section_masses sum to {sum(section_masses)} kg but mass is {mass} kg; "
+                    "they must agree (to 1e-9 relative)"
+                )
+        stiffness = _finite_tuple("stiffness", self.stiffness, 6)
+        damping = _finite_tuple("damping", self.damping, 6)
+        for name, values in (("stiffness", stiffness), ("damping", damping)):
+            if min(values) < 0:
+                raise ValueError(f"{name} entries must each be >= 0, got {list(values)}")
+        rest_pose = _finite_tuple("rest_pose", self.rest_pose, 6)
+        if min(rest_pose[:3]) <= min_length:
+            raise ValueError(
+                f"rest_pose lengths (first 3 entries) must be > min_length = {min_length} m, "
+                f"got {list(rest_pose[:3])}"
+            )
+        gravity = _finite_tuple("gravity", self.gravity, 2)
+        set_(self, "mass", mass)
+        set_(self, "radius", radius)
+        set_(self, "min_length", min_length)
+        set_(self, "section_masses", section_masses)
+        set_(self, "stiffness", stiffness)
+        set_(self, "damping", damping)
+        set_(self, "rest_pose", rest_pose)
+        set_(self, "gravity", gravity)
+        set_(self, "_vector", self._pack())
+
+    @property
+    def masses(self) -> tuple[float, float, float] | None:
+        """Fixed section masses [kg] for "per_section", None for "uniform" (they follow q)."""
+        if self.mass_distribution == "uniform":
+            return None
+        return self.section_masses or (self.mass / 3.0,) * 3
+
+    def section_mass_values(self, q: Sequence[float]) -> np.ndarray:
+        """Masses m_1..m_3 [kg] of the sections at configuration q."""
+        if self.mass_distribution == "uniform":
+            d = np.asarray(q[:3], dtype=float)
+            return self.mass * d / d.sum()
+        return np.array(self.masses)
+
+    def _pack(self) -> np.ndarray:
+        v = layout.empty_param_vector()
+        v[layout.P_UNIFORM] = 1.0 if self.mass_distribution == "uniform" else 0.0
+        v[layout.P_MASS] = self.mass
+        masses = self.masses or (self.mass / 3.0,) * 3
+        v[layout.P_SECTION_MASS : layout.P_SECTION_MASS + 3] = masses
+        v[layout.P_RADIUS] = self.radius
+        v[layout.P_GRAVITY : layout.P_GRAVITY + 2] = self.gravity
+        v[layout.P_STIFFNESS : layout.P_STIFFNESS + 6] = self.stiffness
+        v[layout.P_REST : layout.P_REST + 6] = self.rest_pose
+        v[layout.P_DAMPING : layout.P_DAMPING + 6] = self.damping
+        v[layout.P_MIN_LENGTH] = self.min_length
+        v.setflags(write=False)
+        return v
+
+    def to_vector(self) -> np.ndarray:
+        """The flat float64 vector the kernels take (layout in `kernels.layout`)."""
+        return self._vector.copy()
+
+    def to_dict(self) -> dict:
+        """Plain-Python fields (JSON-ready); `ArmParams(**d)` rebuilds it."""
+        d = asdict(self)
+        d.pop("_vector")
+        for key, value in d.items():
+            if isinstance(value, tuple):
+                d[key] = list(value)
+        return d
+
+    def replace(self, **changes) -> ArmParams:
+        """A copy with some fields changed (validated like a new instance)."""
+        d = self.to_dict()
+        d.update(changes)
+        if d.get("mass_distribution") == "uniform":
+            d["section_masses"] = None
+        return ArmParams(**d)

@@ -1,0 +1,291 @@
+"""Trajectories of the arm: `simulate` and the `Trajectory` it returns."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from .kernels import arm, layout
+from .kernels import integrators as ki
+from .model import _vector6, check_configuration
+from .params import ArmParams
+from .schedule import Schedule
+
+Method = Literal["rk4", "adaptive", "scipy"]
+METHODS = ("rk4", "adaptive", "scipy")
+TauInput = Schedule | Callable[[float, np.ndarray, np.ndarray], np.ndarray] | np.ndarray | list | tuple | None
+
+DEFAULT_RTOL = 1e-8
+DEFAULT_ATOL = 1e-10
+DEFAULT_MAX_STEPS = 10_000_000
+
+
+class SimulationError(RuntimeError):
+    """A simulation stopped early; ``trajectory`` holds every valid sample up to the stop."""
+
+    def __init__(self, message: str, trajectory: Trajectory, status: int):
+        super().__init__(message)
+        self.trajectory = trajectory
+        self.status = status
+
+
+def describe_status(status: int, t: float, y: np.ndarray, params: ArmParams) -> str:
+    """A sentence that says why integration stopped near time t, and what to do."""
+    at = f"at t = {t:.6g} s"
+    if status == layout.STATUS_MIN_LENGTH:
+        i = int(np.argmin(y[:3]))
+        return (
+            f"section length d{i + 1} reached the minimum length {params.min_length} m {at}; "
+            "reset, or lower the inputs that shorten it"
+        )
+    if status == layout.STATUS_NONFINITE:
+        return f"the state stopped being finite {at}; reset, and lower the inputs or the time step"
+    if status == layout.STATUS_STEP_COLLAPSE:
+        return (
+            f"the adaptive step size collapsed (or the step budget ran out) {at}; "
+            "the dynamics are too stiff here: lower the inputs or loosen rtol/atol"
+        )
+    if status == layout.STATUS_NOT_SPD:
+        return f"the mass matrix stopped being positive definite {at}; reset, and lower the inputs"
+    return "ok"
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples of a run: t (n,) [s], q (n, 6), qd (n, 6), tau (n, 6).
+
+    ``info`` records how it was made (method, dt, tolerances, step counts,
+    the input schedule) for the CSV sidecar.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    params: ArmParams
+    info: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return self.t.shape[0]
+
+    @cached_property
+    def _outputs(self) -> np.ndarray:
+        out = np.empty((len(self), 5))
+        arm.trajectory_outputs_kernel(
+            np.ascontiguousarray(self.q), np.ascontiguousarray(self.qd), self.params.to_vector(), out
+        )
+        return out
+
+    @property
+    def tip(self) -> np.ndarray:
+        """(n, 3): tip x [m], tip z [m], tip heading [rad]."""
+        return self._outputs[:, :3]
+
+    @property
+    def kinetic_energy(self) -> np.ndarray:
+        return self._outputs[:, 3]
+
+    @property
+    def potential_energy(self) -> np.ndarray:
+        """Springs + gravity [J]."""
+        return self._outputs[:, 4]
+
+    def to_csv(self, path: str | Path, metadata: bool = True) -> Path:
+        """Write the CSV (format in README, "CSV format") and its JSON sidecar; returns the CSV path."""
+        from .io.trajectory_csv import write_trajectory
+
+        return write_trajectory(self, path, metadata=metadata)
+
+
+def _as_schedule(tau: TauInput) -> Schedule | Callable:
+    if tau is None:
+        return Schedule()
+    if isinstance(tau, Schedule) or callable(tau):
+        return tau
+    return Schedule.constant(_vector6("tau", tau))
+
+
+def _time_grid(t_end: float, dt: float) -> np.ndarray:
+    for name, x in (("t_end", t_end), ("dt", dt)):
+        if not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
+            raise ValueError(f"{name} must be a finite number > 0 s, got {x!r}")
+    n = round(t_end / dt)
+    if n < 1 or abs(n * dt - t_end) > 1e-9 * t_end:
+        raise ValueError(f"t_end = {t_end} s must be a whole multiple of dt = {dt} s")
+    return np.arange(n + 1) * dt
+
+
+def _run_table(method, y0, t_grid, schedule_table, breaks, pvec, rtol, atol, max_steps):
+    """Integrate over t_grid with a schedule table; returns (samples, status, y, tau, stats)."""
+    n = t_grid.shape[0]
+    out_y = np.zeros((n, ki.N_STATE))
+    out_tau = np.zeros((n, 6))
+    stats = np.zeros(3, dtype=np.int64)
+    if method == "rk4":
+        dt = t_grid[1] - t_grid[0]
+        out_t = np.empty(n)
+        written, status = ki.rk4_integrate(
+            y0, t_grid[0], dt, n - 1, pvec, schedule_table, out_t, out_y, out_tau
+        )
+        stats[0] = written - 1
+        stats[2] = 4 * (written - 1)
+    elif method == "adaptive":
+        span = t_grid[-1] - t_grid[0]
+        h_init = 1e-3 * span
+        h_min = 1e-14 * max(1.0, abs(t_grid[-1]))
+        written, status = ki.dp54_integrate(
+            y0,
+            t_grid,
+            breaks,
+            pvec,
+            schedule_table,
+            rtol,
+            atol,
+            h_init,
+            h_min,
+            max_steps,
+            out_y,
+            out_tau,
+            stats,
+        )
+    else:
+        written, status = _run_scipy(
+            y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_tau, stats
+        )
+    return written, status, out_y, out_tau, stats
+
+
+def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_tau, stats):
+    """Reference path: scipy's DOP853 over the same right-hand side, restarted at breaks."""
+    from scipy.integrate import solve_ivp
+
+    ydot = np.empty(ki.N_STATE)
+    tau = np.empty(6)
+    scratch = (np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6))
+
+    def fun(t, y):
+        ki._rhs(t, y, pvec, schedule_table, tau, ydot, *scratch)
+        return ydot.copy()
+
+    inner = breaks[(breaks > t_grid[0]) & (breaks < t_grid[-1])]
+    edges = np.unique(np.concatenate([t_grid[:1], inner, t_grid[-1:]]))
+    y = y0.copy()
+    written = 0
+    for a, b in zip(edges[:-1], edges[1:]):
+        sel = np.nonzero(((t_grid > a) | ((t_grid == a) & (written == 0))) & (t_grid <= b))[0]
+        sol = solve_ivp(
+            fun, (a, b), y, method="DOP853", t_eval=t_grid[sel], rtol=rtol, atol=atol, dense_output=True
+        )
+        stats[0] += sol.t.shape[0]
+        stats[2] += sol.nfev
+        for j in range(sol.t.shape[0]):
+            yj = np.ascontiguousarray(sol.y[:, j])
+            status = ki.state_status(yj, pvec)
+            if status != layout.STATUS_OK:
+                return written, status
+            out_y[sel[j]] = yj
+            ki.tau_at(t_grid[sel[j]], schedule_table, out_tau[sel[j]])
+            written = sel[j] + 1
+        if sol.status != 0:
+            return written, layout.STATUS_NONFINITE
+        y = np.ascontiguousarray(sol.sol(b))  # the last step ends exactly at b
+    return written, layout.STATUS_OK
+
+
+def simulate(
+    params: ArmParams,
+    q0,
+    qd0=None,
+    tau: TauInput = None,
+    t_end: float = 5.0,
+    dt: float = 1e-3,
+    method: Method = "rk4",
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    max_steps: int = DEFAULT_MAX_STEPS,
+) -> Trajectory:
+    """Integrate the arm from (q0, qd0) over [0, t_end], sampled every dt [s].
+
+    tau: a `Schedule`, a constant 6-vector, None (zero), or a callable
+        ``tau(t, q, qd) -> (6,)``. A callable is sampled at each output time
+        and held over the interval (a digital controller running at 1/dt).
+    method: "rk4" (fixed step dt), "adaptive" (Dormand-Prince 5(4) with
+        rtol/atol; dt is only the output spacing) or "scipy" (solve_ivp
+        DOP853 over the same right-hand side, the validation reference).
+
+    Raises SimulationError, with the valid part of the trajectory attached,
+    if the state leaves the model's domain (MODEL.md, Validity).
+    """
+    if not isinstance(params, ArmParams):
+        raise TypeError(f"params must be an ArmParams, got {type(params).__name__}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    for name, x in (("rtol", rtol), ("atol", atol)):
+        if not isinstance(x, (int, float)) or not x > 0:
+            raise ValueError(f"{name} must be > 0, got {x!r}")
+    q0 = check_configuration(q0, params.min_length, "q0")
+    qd0 = np.zeros(6) if qd0 is None else _vector6("qd0", qd0)
+    t_grid = _time_grid(t_end, dt)
+    schedule = _as_schedule(tau)
+    pvec = params.to_vector()
+    y0 = np.concatenate([q0, qd0])
+    info = {"method": method, "dt": dt, "t_end": float(t_grid[-1])}
+    if method != "rk4":
+        info.update(rtol=rtol, atol=atol)
+
+    if isinstance(schedule, Schedule):
+        info["schedule"] = schedule.to_dict()
+        written, status, out_y, out_tau, stats = _run_table(
+            method, y0, t_grid, schedule.table, schedule.breakpoints(t_grid[-1]), pvec, rtol, atol, max_steps
+        )
+    else:
+        info["schedule"] = {"callable": getattr(schedule, "__qualname__", repr(schedule))}
+        written, status, out_y, out_tau, stats = _run_callable(
+            schedule, method, y0, t_grid, pvec, rtol, atol, max_steps
+        )
+    info.update(steps=int(stats[0]), rejected_steps=int(stats[1]), rhs_evaluations=int(stats[2]))
+    traj = Trajectory(
+        t=t_grid[:written].copy(),
+        q=np.ascontiguousarray(out_y[:written, :6]),
+        qd=np.ascontiguousarray(out_y[:written, 6:]),
+        tau=out_tau[:written].copy(),
+        params=params,
+        info=info,
+    )
+    if status != layout.STATUS_OK:
+        t_stop = t_grid[min(written, len(t_grid) - 1)]
+        message = describe_status(status, t_stop, out_y[max(written - 1, 0)], params)
+        traj.info["status"] = message
+        raise SimulationError(message, traj, status)
+    traj.info["status"] = "ok"
+    return traj
+
+
+def _run_callable(fn, method, y0, t_grid, pvec, rtol, atol, max_steps):
+    n = t_grid.shape[0]
+    out_y = np.zeros((n, ki.N_STATE))
+    out_tau = np.zeros((n, 6))
+    stats = np.zeros(3, dtype=np.int64)
+    out_y[0] = y0
+    no_breaks = np.empty(0)
+    y = y0
+    for j in range(n - 1):
+        tau_j = _vector6(f"tau({t_grid[j]:.6g} s)", fn(t_grid[j], y[:6].copy(), y[6:].copy()))
+        table = Schedule.constant(tau_j).table
+        out_tau[j] = tau_j
+        written, status, seg_y, _, seg_stats = _run_table(
+            method, y, t_grid[j : j + 2], table, no_breaks, pvec, rtol, atol, max_steps
+        )
+        stats += seg_stats
+        if status != layout.STATUS_OK:
+            return j + 1, status, out_y, out_tau, stats
+        y = seg_y[1]
+        out_y[j + 1] = y
+    out_tau[n - 1] = _vector6("tau", fn(t_grid[-1], y[:6].copy(), y[6:].copy()))
+    return n, layout.STATUS_OK, out_y, out_tau, stats
