@@ -128,11 +128,7 @@ def _run_table(method, y0, t_grid, schedule_table, breaks, pvec, rtol, atol, max
     out_tau = np.zeros((n, 6))
     stats = np.zeros(3, dtype=np.int64)
     if method == "rk4":
-        dt = t_grid[1] - t_grid[0]
-        out_t = np.empty(n)
-        written, status = ki.rk4_integrate(
-            y0, t_grid[0], dt, n - 1, pvec, schedule_table, out_t, out_y, out_tau
-        )
+        written, status = ki.rk4_integrate(y0, t_grid, pvec, schedule_table, out_y, out_tau)
         stats[0] = written - 1
         stats[2] = 4 * (written - 1)
     elif method == "adaptive":
@@ -209,6 +205,7 @@ def simulate(
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     max_steps: int = DEFAULT_MAX_STEPS,
+    progress: Callable[[float, float], None] | None = None,
 ) -> Trajectory:
     """Integrate the arm from (q0, qd0) over [0, t_end], sampled every dt [s].
 
@@ -218,6 +215,9 @@ def simulate(
     method: "rk4" (fixed step dt), "adaptive" (Dormand-Prince 5(4) with
         rtol/atol; dt is only the output spacing) or "scipy" (solve_ivp
         DOP853 over the same right-hand side, the validation reference).
+    progress: if given, the run is split into chunks of `PROGRESS_CHUNK`
+        samples and ``progress(t_done, t_end)`` is called after each one
+        (a KeyboardInterrupt between chunks stops the run).
 
     Raises SimulationError, with the valid part of the trajectory attached,
     if the state leaves the model's domain (MODEL.md, Validity).
@@ -241,14 +241,27 @@ def simulate(
 
     if isinstance(schedule, Schedule):
         info["schedule"] = schedule.to_dict()
-        written, status, out_y, out_tau, stats = _run_table(
-            method, y0, t_grid, schedule.table, schedule.breakpoints(t_grid[-1]), pvec, rtol, atol, max_steps
-        )
+        table = schedule.table
+        breaks = schedule.breakpoints(t_grid[-1])
+
+        def run_piece(y, grid):
+            return _run_table(method, y, grid, table, breaks, pvec, rtol, atol, max_steps)
+
+        chunk = PROGRESS_CHUNK if progress is not None else len(t_grid) - 1
     else:
         info["schedule"] = {"callable": getattr(schedule, "__qualname__", repr(schedule))}
-        written, status, out_y, out_tau, stats = _run_callable(
-            schedule, method, y0, t_grid, pvec, rtol, atol, max_steps
-        )
+        no_breaks = np.empty(0)
+
+        def run_piece(y, grid):  # the callable's value held over one output interval
+            tau_held = _vector6(f"tau({grid[0]:.6g} s)", schedule(grid[0], y[:6].copy(), y[6:].copy()))
+            return _run_table(
+                method, y, grid, Schedule.constant(tau_held).table, no_breaks, pvec, rtol, atol, max_steps
+            )
+
+        chunk = 1
+    written, status, out_y, out_tau, stats = _run_in_chunks(run_piece, y0, t_grid, chunk, progress)
+    if status == layout.STATUS_OK and not isinstance(schedule, Schedule):
+        out_tau[-1] = _vector6("tau", schedule(t_grid[-1], out_y[-1, :6].copy(), out_y[-1, 6:].copy()))
     info.update(steps=int(stats[0]), rejected_steps=int(stats[1]), rhs_evaluations=int(stats[2]))
     traj = Trajectory(
         t=t_grid[:written].copy(),
@@ -267,25 +280,24 @@ def simulate(
     return traj
 
 
-def _run_callable(fn, method, y0, t_grid, pvec, rtol, atol, max_steps):
+PROGRESS_CHUNK = 500  # samples per chunk when a progress callback is given
+
+
+def _run_in_chunks(run_piece, y0, t_grid, chunk, progress):
+    """Run ``run_piece(y, grid)`` over consecutive pieces of t_grid of ``chunk`` intervals."""
     n = t_grid.shape[0]
     out_y = np.zeros((n, ki.N_STATE))
     out_tau = np.zeros((n, 6))
     stats = np.zeros(3, dtype=np.int64)
     out_y[0] = y0
-    no_breaks = np.empty(0)
-    y = y0
-    for j in range(n - 1):
-        tau_j = _vector6(f"tau({t_grid[j]:.6g} s)", fn(t_grid[j], y[:6].copy(), y[6:].copy()))
-        table = Schedule.constant(tau_j).table
-        out_tau[j] = tau_j
-        written, status, seg_y, _, seg_stats = _run_table(
-            method, y, t_grid[j : j + 2], table, no_breaks, pvec, rtol, atol, max_steps
-        )
-        stats += seg_stats
+    for a in range(0, n - 1, chunk):
+        b = min(a + chunk, n - 1)
+        written, status, piece_y, piece_tau, piece_stats = run_piece(out_y[a].copy(), t_grid[a : b + 1])
+        out_y[a : a + written] = piece_y[:written]
+        out_tau[a : a + written] = piece_tau[:written]
+        stats += piece_stats
         if status != layout.STATUS_OK:
-            return j + 1, status, out_y, out_tau, stats
-        y = seg_y[1]
-        out_y[j + 1] = y
-    out_tau[n - 1] = _vector6("tau", fn(t_grid[-1], y[:6].copy(), y[6:].copy()))
+            return a + written, status, out_y, out_tau, stats
+        if progress is not None:
+            progress(float(t_grid[b]), float(t_grid[-1]))
     return n, layout.STATUS_OK, out_y, out_tau, stats

@@ -77,11 +77,12 @@ def _rhs(t, y, pvec, table, tau, ydot, M, h, G, rhs):
 
 
 @njit(cache=True, nogil=True)
-def rk4_integrate(y0, t0, dt, n_steps, pvec, table, out_t, out_y, out_tau):
-    """Classical RK4 with fixed step dt [s] for n_steps, recording every step.
+def rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau):
+    """Classical RK4 stepping from sample to sample of t_grid (fixed step in practice).
 
-    out_t (n_steps+1), out_y (n_steps+1, 12), out_tau (n_steps+1, 6) receive
-    the samples, the initial one first. Returns (samples written, status).
+    out_y (n, 12) and out_tau (n, 6) receive the samples, the initial one
+    first. Returns (samples written, status); the samples are valid up to the
+    first state that fails `state_status`, which is not written.
     """
     M = np.empty((N_DOF, N_DOF))
     h = np.empty(N_DOF)
@@ -95,13 +96,14 @@ def rk4_integrate(y0, t0, dt, n_steps, pvec, table, out_t, out_y, out_tau):
     y = y0.copy()
     ytmp = np.empty(N_STATE)
     status = state_status(y, pvec)
-    out_t[0] = t0
     out_y[0, :] = y
-    tau_at(t0, table, out_tau[0])
+    tau_at(t_grid[0], table, out_tau[0])
     if status != STATUS_OK:
         return 1, status
+    n_steps = t_grid.shape[0] - 1
     for n in range(n_steps):
-        t = t0 + n * dt
+        t = t_grid[n]
+        dt = t_grid[n + 1] - t
         ok = _rhs(t, y, pvec, table, tau, k1, M, h, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k1[j]
@@ -111,18 +113,16 @@ def rk4_integrate(y0, t0, dt, n_steps, pvec, table, out_t, out_y, out_tau):
         ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, tau, k3, M, h, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + dt * k3[j]
-        ok &= _rhs(t + dt, ytmp, pvec, table, tau, k4, M, h, G, rhs)
+        ok &= _rhs(t_grid[n + 1], ytmp, pvec, table, tau, k4, M, h, G, rhs)
         if not ok:
             return n + 1, STATUS_NOT_SPD
         for j in range(N_STATE):
             y[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        t_next = t0 + (n + 1) * dt
         status = state_status(y, pvec)
         if status != STATUS_OK:
             return n + 1, status
-        out_t[n + 1] = t_next
         out_y[n + 1, :] = y
-        tau_at(t_next, table, out_tau[n + 1])
+        tau_at(t_grid[n + 1], table, out_tau[n + 1])
     return n_steps + 1, STATUS_OK
 
 

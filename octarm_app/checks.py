@@ -1,0 +1,104 @@
+"""Model checks at a state and along a trajectory (MODEL.md, Invariants).
+
+These are the numbers the paper reports for its simulations (det M > 0,
+M' - 2V skew-symmetric) plus the energy balance and the smallest section
+length. They are computed independently of the quantity they check where
+possible: M' here is a central finite difference of `mass_matrix` along q',
+not the complex-step derivative from which `coriolis_matrix` is built.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import coriolis_matrix, mass_matrix
+from .params import ArmParams
+from .simulate import Trajectory
+
+
+def mass_matrix_rate_fd(q, qd, params: ArmParams) -> np.ndarray:
+    """M' = dM/dt along q' by a central difference of `mass_matrix` (error ~1e-9 relative)."""
+    q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    speed = float(np.max(np.abs(qd)))
+    if speed == 0.0:
+        return np.zeros((6, 6))
+    # Step in time units: moves q by at most ~1e-5 of its own scale.
+    eps = 1e-5 * max(float(np.max(np.abs(q))), 1e-3) / speed
+    return (mass_matrix(q + eps * qd, params) - mass_matrix(q - eps * qd, params)) / (2.0 * eps)
+
+
+def skew_residual(q, qd, params: ArmParams) -> float:
+    """max |S + S^T| / max |M'| with S = M' - 2V (0 for exact skew-symmetry; paper's Remark 1)."""
+    mdot = mass_matrix_rate_fd(q, qd, params)
+    scale = float(np.max(np.abs(mdot)))
+    if scale == 0.0:
+        return 0.0
+    s = mdot - 2.0 * coriolis_matrix(q, qd, params)
+    return float(np.max(np.abs(s + s.T)) / scale)
+
+
+def mass_matrix_determinant(q, params: ArmParams) -> float:
+    return float(np.linalg.det(mass_matrix(q, params)))
+
+
+@dataclass(frozen=True)
+class TrajectoryChecks:
+    """Model checks along a trajectory.
+
+    min_det_mass_matrix: smallest det M(q) over the samples checked.
+    max_skew_residual: largest `skew_residual` over the samples checked.
+    energy_balance_error: max over time of |E(t) - E(0) - W(t)| / max(E scale),
+        where E = K + U and W is the work of tau minus the damping loss,
+        integrated from the samples by the trapezoidal rule (so it includes a
+        discretisation error ~dt^2).
+    min_section_length: smallest d_i over all samples [m].
+    samples_checked: how many samples the matrix checks used.
+    """
+
+    min_det_mass_matrix: float
+    max_skew_residual: float
+    energy_balance_error: float
+    min_section_length: float
+    samples_checked: int
+
+    def as_rows(self) -> list[tuple[str, str]]:
+        return [
+            ("min det M", f"{self.min_det_mass_matrix:.6g}"),
+            ("max skew-symmetry residual of M' - 2V", f"{self.max_skew_residual:.3g}"),
+            ("energy balance error (relative)", f"{self.energy_balance_error:.3g}"),
+            ("min section length [m]", f"{self.min_section_length:.6g}"),
+            ("samples checked", str(self.samples_checked)),
+        ]
+
+
+def energy_balance_error(traj: Trajectory) -> float:
+    """Relative energy-balance error along a trajectory (see `TrajectoryChecks`)."""
+    total = traj.kinetic_energy + traj.potential_energy
+    damping = np.asarray(traj.params.damping)
+    power = np.einsum("ij,ij->i", traj.tau - damping * traj.qd, traj.qd)
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(traj.t))])
+    scale = max(
+        float(np.max(np.abs(traj.kinetic_energy))),
+        float(np.max(np.abs(total - total[0]))),
+        float(np.max(np.abs(work))),
+        1e-300,
+    )
+    return float(np.max(np.abs(total - total[0] - work)) / scale)
+
+
+def check_trajectory(traj: Trajectory, max_samples: int = 200) -> TrajectoryChecks:
+    """Run the model checks along ``traj`` (matrix checks on <= max_samples evenly spaced samples)."""
+    n = len(traj)
+    idx = np.unique(np.linspace(0, n - 1, min(n, max_samples)).astype(int))
+    dets = [mass_matrix_determinant(traj.q[i], traj.params) for i in idx]
+    skews = [skew_residual(traj.q[i], traj.qd[i], traj.params) for i in idx]
+    return TrajectoryChecks(
+        min_det_mass_matrix=float(min(dets)),
+        max_skew_residual=float(max(skews)),
+        energy_balance_error=energy_balance_error(traj) if n > 1 else 0.0,
+        min_section_length=float(np.min(traj.q[:, :3])),
+        samples_checked=len(idx),
+    )
