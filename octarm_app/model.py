@@ -131,3 +131,14 @@ def backbone(q, n: int = 64) -> np.ndarray:
     out = np.empty((int(n), 3))
     arm.backbone_kernel(q, out)
     return out
+
+
+def section_samples(q, n: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """Points (3, n, 3) [m] and tangent headings (3, n) [rad] at u = j/(n-1) of each section."""
+    q = check_configuration(q, 0.0)
+    if not isinstance(n, (int, np.integer)) or n < 2:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    xyz = np.empty((3, int(n), 3))
+    heading = np.empty((3, int(n)))
+    arm.section_samples_kernel(q, xyz, heading)
+    return xyz, heading

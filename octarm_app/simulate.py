@@ -61,7 +61,10 @@ class Trajectory:
     """Samples of a run: t (n,) [s], q (n, 6), qd (n, 6), tau (n, 6).
 
     ``info`` records how it was made (method, dt, tolerances, step counts,
-    the input schedule) for the CSV sidecar.
+    the input schedule) for the CSV sidecar. ``outputs`` (n, 5) may carry the
+    tip pose and energies computed when the samples were taken (the browser
+    app does this, since its parameters can change during a run); otherwise
+    they are computed from ``params`` on first use.
     """
 
     t: np.ndarray
@@ -70,12 +73,15 @@ class Trajectory:
     tau: np.ndarray
     params: ArmParams
     info: dict = field(default_factory=dict)
+    outputs: np.ndarray | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return self.t.shape[0]
 
     @cached_property
     def _outputs(self) -> np.ndarray:
+        if self.outputs is not None:
+            return self.outputs
         out = np.empty((len(self), 5))
         arm.trajectory_outputs_kernel(
             np.ascontiguousarray(self.q), np.ascontiguousarray(self.qd), self.params.to_vector(), out

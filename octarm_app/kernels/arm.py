@@ -451,3 +451,31 @@ def trajectory_outputs_kernel(q, qd, pvec, out):
     for j in range(q.shape[0]):
         out[j, 0], out[j, 1], out[j, 2] = tip_pose_kernel(q[j])
         out[j, 3], out[j, 4] = energy_kernel(q[j], qd[j], pvec)
+
+
+@njit(cache=True, nogil=True)
+def section_samples_kernel(q, out_xyz, out_heading):
+    """Points and headings at u = j / (n - 1) along each section, for drawing.
+
+    out_xyz: (3, n, 3) points (x, 0, z) [m]; out_heading: (3, n) tangent angles
+    phi(i, u) [rad] measured from +x toward +z.
+    """
+    n = out_xyz.shape[1]
+    px = 0.0
+    pz = 0.0
+    phi = 0.0
+    for i in range(3):
+        d = q[i]
+        k = q[3 + i]
+        c = math.cos(phi)
+        s = math.sin(phi)
+        for j in range(n):
+            u = j / (n - 1)
+            _, _, S, C, _, _, _, _ = arc_functions(u * k * d)
+            out_xyz[i, j, 0] = px + d * u * (c * S - s * C)
+            out_xyz[i, j, 1] = 0.0
+            out_xyz[i, j, 2] = pz + d * u * (s * S + c * C)
+            out_heading[i, j] = phi + u * k * d
+        px = out_xyz[i, n - 1, 0]
+        pz = out_xyz[i, n - 1, 2]
+        phi += k * d
