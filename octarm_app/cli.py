@@ -1,0 +1,359 @@
+"""The ``octarm-app`` command: serve the browser app, list presets, run scenarios headless.
+
+    octarm-app [--host H] [--port P] [--preset NAME]     serve the browser app (same as `serve`)
+    octarm-app serve [--host H] [--port P] [--preset NAME]
+    octarm-app presets                                   list the shipped presets
+    octarm-app simulate PRESET_OR_PATH -o out.csv [--t-end T] [--dt DT] [--method M]
+    octarm-app check PRESET_OR_PATH [--t-end T] [--dt DT] [--method M]
+
+Exit codes: 0 success, 1 a simulation stopped early or a check failed, 2 bad
+input (unknown preset, bad preset file, bad option), 130 interrupted (Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import signal
+import sys
+import threading
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+from .io.presets import DEFAULT_PRESET, METHODS, Preset, PresetError, load_preset, preset_names
+
+PROG = "octarm-app"
+EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+PROGRESS_DELAY = 1.0  # [s] wall time before a progress bar appears
+LARGE_CSV = 200_000  # samples: say so before writing a CSV this long (a few seconds)
+
+# Pass criteria of `check`.
+MAX_SKEW_RESIDUAL = 1e-6
+MAX_ENERGY_ERROR = 1e-3
+
+
+class UsageError(Exception):
+    """Bad input: print the message and exit with code 2."""
+
+
+def _error(message: str) -> None:
+    print(f"{PROG}: error: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {port}")
+    return port
+
+
+def _positive(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return x
+
+
+def _add_serve_options(p: argparse.ArgumentParser, suppress: bool) -> None:
+    default = (lambda v: argparse.SUPPRESS) if suppress else (lambda v: v)
+    p.add_argument(
+        "--host",
+        default=default("127.0.0.1"),
+        help="interface to listen on (default 127.0.0.1; 0.0.0.0 listens on all, e.g. in a container)",
+    )
+    p.add_argument("--port", type=_port, default=default(8080), help="TCP port (default 8080)")
+    p.add_argument(
+        "--preset",
+        default=default(DEFAULT_PRESET),
+        help=f"preset name or .toml path to start with (default {DEFAULT_PRESET})",
+    )
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("preset", metavar="PRESET_OR_PATH", help="a shipped preset's name or a preset .toml file")
+    p.add_argument("--t-end", type=_positive, help="duration [s] (default: the preset's)")
+    p.add_argument("--dt", type=_positive, help="time step / output spacing [s] (default: the preset's)")
+    p.add_argument("--method", choices=METHODS, help="integrator (default: the preset's)")
+    p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description=(
+            "Simulator of a planar 3-section extensible continuum arm (OCTARM-like). "
+            "Without a command it serves the browser app."
+        ),
+        epilog="Run 'octarm-app COMMAND --help' for a command's options.",
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    _add_serve_options(parser, suppress=False)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("serve", help="serve the browser app (the default command)")
+    _add_serve_options(p, suppress=True)
+
+    p = sub.add_parser("presets", help="list the shipped presets")
+    p.add_argument("--paths", action="store_true", help="also show each preset's file")
+
+    p = sub.add_parser(
+        "simulate",
+        help="run a preset headless and write the trajectory CSV",
+        description=(
+            "Run a preset headless and write the trajectory CSV (and its .json sidecar). "
+            "The files are written atomically: an interrupted run leaves no partial CSV."
+        ),
+    )
+    _add_run_options(p)
+    p.add_argument("-o", "--output", required=True, type=Path, metavar="OUT.csv", help="CSV file to write")
+    p.add_argument("--no-metadata", action="store_true", help="do not write the .json sidecar")
+    p.add_argument(
+        "--keep-partial",
+        action="store_true",
+        help="if the run stops early (e.g. a section reaches its minimum length), "
+        "write the valid part of the trajectory anyway (exit code is still 1)",
+    )
+
+    p = sub.add_parser(
+        "check",
+        help="run a preset and print the model checks along it",
+        description=(
+            "Run a preset and print the model checks along it: min det M, max skew-symmetry "
+            "residual of M' - 2V, energy balance error, minimum section length. Exit code 0 "
+            "if all pass, 1 otherwise."
+        ),
+    )
+    _add_run_options(p)
+    p.add_argument(
+        "--energy-tol",
+        type=_positive,
+        default=MAX_ENERGY_ERROR,
+        help=f"largest relative energy balance error that passes (default {MAX_ENERGY_ERROR:g})",
+    )
+    return parser
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _load(name_or_path: str) -> Preset:
+    try:
+        return load_preset(name_or_path)
+    except PresetError as exc:
+        raise UsageError(str(exc)) from None
+
+
+class _Progress:
+    """A tqdm bar over simulated time that appears only after PROGRESS_DELAY seconds."""
+
+    def __init__(self, t_end: float, label: str, enabled: bool):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=t_end,
+                desc=label,
+                unit="s",
+                delay=PROGRESS_DELAY,
+                file=sys.stderr,
+                leave=False,
+                dynamic_ncols=True,
+                bar_format=(
+                    "{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s simulated "
+                    "[{elapsed}<{remaining}]"
+                ),
+            )
+
+    def __call__(self, t_done: float, t_end: float) -> None:
+        if self.bar is not None:
+            self.bar.update(t_done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _run(preset: Preset, args: argparse.Namespace):
+    """Simulate the preset with the command's overrides; returns (trajectory, error or None)."""
+    from .simulate import SimulationError
+
+    t_end = args.t_end if args.t_end is not None else preset.t_end
+    progress = _Progress(t_end, preset.name, enabled=not args.no_progress)
+    try:
+        # Always pass a callback: the run goes in chunks and Ctrl-C stops it between them.
+        traj = preset.simulate(t_end=args.t_end, dt=args.dt, method=args.method, progress=progress)
+        return traj, None
+    except SimulationError as exc:
+        return exc.trajectory, exc
+    except ValueError as exc:  # bad t_end/dt combination, etc.
+        raise UsageError(f"{preset.source}: {exc}") from None
+    finally:
+        progress.close()
+
+
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[list]:
+    """Hold back Ctrl-C while the files are written; yields a list that records it."""
+    caught: list = []
+    if threading.current_thread() is not threading.main_thread():
+        yield caught
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield caught
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    _load(args.preset)  # a bad preset is a usage error before anything starts
+    try:
+        from octarm_app.app import serve
+    except ImportError as exc:
+        print(f"{PROG}: the browser app is not available: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    try:
+        serve(host=args.host, port=args.port, preset=args.preset)
+    except KeyboardInterrupt:
+        print(f"{PROG}: stopped", file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    names = preset_names()
+    if not names:
+        _error("no presets found")
+        return EXIT_FAIL
+    presets = [_load(name) for name in names]
+    width = max(len(p.name) for p in presets)
+    for p in presets:
+        line = f"{p.name:<{width}}  {p.description}"
+        if args.paths:
+            from .io.presets import preset_dir
+
+            line += f"  [{preset_dir() / (p.name + '.toml')}]"
+        print(line)
+    return EXIT_OK
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    preset = _load(args.preset)
+    out: Path = args.output
+    if out.suffix.lower() != ".csv":
+        raise UsageError(f"{out}: the output file must end in .csv")
+    if not out.parent.is_dir():
+        raise UsageError(f"{out}: folder {out.parent} does not exist")
+    if out.is_dir():
+        raise UsageError(f"{out}: is a folder")
+    traj, failure = _run(preset, args)
+    if failure is not None:
+        print(f"{PROG}: simulation stopped: {failure}", file=sys.stderr)
+        if not args.keep_partial:
+            print(f"{PROG}: no CSV written (use --keep-partial to write the valid part)", file=sys.stderr)
+            return EXIT_FAIL
+        if len(traj) == 0:
+            print(f"{PROG}: no valid samples, no CSV written", file=sys.stderr)
+            return EXIT_FAIL
+    if len(traj) > LARGE_CSV and not args.no_progress:
+        print(f"writing {len(traj)} samples to {out} ...", file=sys.stderr)
+    with _sigint_deferred() as caught:
+        try:
+            traj.to_csv(out, metadata=not args.no_metadata)
+        except OSError as exc:
+            _error(f"{out}: cannot write: {exc.strerror or exc}")
+            return EXIT_FAIL
+    what = f"{out}" + ("" if args.no_metadata else f" and {out.with_suffix('.json')}")
+    part = " (partial)" if failure is not None else ""
+    print(f"wrote {what}{part}: {len(traj)} samples, t = 0 .. {traj.t[-1]:.6g} s")
+    if caught:
+        print(f"{PROG}: interrupted after the run; the files were written completely", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_FAIL if failure is not None else EXIT_OK
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from .checks import check_trajectory
+
+    preset = _load(args.preset)
+    traj, failure = _run(preset, args)
+    info = traj.info
+    print(f"preset: {preset.name} ({preset.source})")
+    print(
+        f"run: {info.get('method')}, dt = {info.get('dt'):g} s, t_end = {info.get('t_end'):g} s, "
+        f"{len(traj)} samples"
+    )
+    if len(traj) < 1:
+        print(f"FAIL: simulation stopped before the first sample: {failure}")
+        return EXIT_FAIL
+    checks = check_trajectory(traj)
+    limits = {
+        "min det M": ("> 0", checks.min_det_mass_matrix > 0),
+        "max skew": (f"< {MAX_SKEW_RESIDUAL:g}", checks.max_skew_residual < MAX_SKEW_RESIDUAL),
+        "energy": (f"< {args.energy_tol:g}", checks.energy_balance_error < args.energy_tol),
+        "min section": (
+            f"> {preset.params.min_length:g}",
+            checks.min_section_length > preset.params.min_length,
+        ),
+    }
+    rows = checks.as_rows()
+    width = max(len(label) for label, _ in rows)
+    passed = failure is None
+    for label, value in rows:
+        limit = next((v for k, v in limits.items() if label.startswith(k)), None)
+        if limit is None:
+            print(f"  {label:<{width}}  {value:>12}")
+            continue
+        text, ok = limit
+        passed &= bool(ok)
+        print(f"  {label:<{width}}  {value:>12}  {text:<10} {'PASS' if ok else 'FAIL'}")
+    if failure is not None:
+        print(f"FAIL: simulation stopped early: {failure}")
+    print("all checks passed" if passed else "some checks FAILED")
+    return EXIT_OK if passed else EXIT_FAIL
+
+
+COMMANDS = {"serve": cmd_serve, "presets": cmd_presets, "simulate": cmd_simulate, "check": cmd_check}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``octarm-app`` console script; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error (argparse printed it)
+        return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_USAGE)
+    command = COMMANDS[args.command or "serve"]
+    try:
+        return command(args)
+    except UsageError as exc:
+        _error(exc)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        if args.command == "simulate":
+            print(f"{PROG}: interrupted; no CSV written", file=sys.stderr)
+        else:
+            print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # e.g. `octarm-app presets | head -1`
+        with contextlib.suppress(OSError):  # no error at interpreter exit when stdout is flushed
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

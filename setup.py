@@ -1,0 +1,14 @@
+"""Package list for setuptools (the rest of the metadata is in pyproject.toml).
+
+The shipped presets live in the top-level static_presets/ folder, where users
+read and copy them; the wheel installs them as octarm_app/static_presets/,
+which `octarm_app.io.presets` reads.
+"""
+
+from setuptools import find_packages, setup
+
+setup(
+    packages=find_packages(include=["octarm_app", "octarm_app.*"]) + ["octarm_app.static_presets"],
+    package_dir={"octarm_app.static_presets": "static_presets"},
+    package_data={"octarm_app.static_presets": ["*.toml"]},
+)
