@@ -1,0 +1,45 @@
+"""Text of the live readouts panel (a pure function of an engine snapshot)."""
+
+from __future__ import annotations
+
+import math
+
+from ..engine import PHYSICS_DT, RECORD_EVERY, Snapshot
+
+
+def _vec(values, fmt: str = "{:+.4f}") -> str:
+    return " ".join(fmt.format(float(v)) for v in values)
+
+
+def format_readouts(snap: Snapshot) -> str:
+    """Markdown table: time, real-time factor, state, tip, energies and the model checks."""
+    rows = [
+        ("simulated time", f"{snap.t:.3f} s"),
+        (
+            "real-time factor",
+            f"{snap.realtime_factor:.2f}x (speed {snap.speed:g}x)" if snap.running else "paused",
+        ),
+        ("d1 d2 d3 [m]", _vec(snap.q[:3])),
+        ("k1 k2 k3 [1/m]", _vec(snap.q[3:])),
+        ("d' [m/s]", _vec(snap.qd[:3], "{:+.2e}")),
+        ("k' [1/(m s)]", _vec(snap.qd[3:], "{:+.2e}")),
+        ("tau 1-3 [N]", _vec(snap.tau[:3], "{:+.3g}")),
+        ("tau 4-6 [N m^2]", _vec(snap.tau[3:], "{:+.3g}")),
+    ]
+    d = snap.diagnostics
+    if d is not None:
+        rows += [
+            ("tip x, z [m]; heading", f"{d.tip[0]:+.4f}, {d.tip[1]:+.4f}; {math.degrees(d.tip[2]):+.1f} deg"),
+            ("kinetic / potential [J]", f"{d.kinetic_energy:.4e} / {d.potential_energy:.4e}"),
+            ("det M", f"{d.det_mass_matrix:.4e}"),
+            ("skew residual of M' - 2V", f"{d.skew_residual:.1e}"),
+        ]
+    rate = 1.0 / (RECORD_EVERY * PHYSICS_DT)
+    recording = f"{snap.recorded:,} / {snap.recorder_capacity:,} samples at {rate:g} Hz"
+    if snap.recorder_dropped:
+        recording += f" (full: oldest {snap.recorder_dropped:,} dropped)"
+    rows.append(("recording", recording))
+    if snap.failure:
+        rows.append(("stopped", snap.failure))
+    body = "\n".join(f"| {name} | {value} |" for name, value in rows)
+    return "| | |\n|---|---|\n" + body

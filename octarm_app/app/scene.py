@@ -1,0 +1,98 @@
+"""The 3D scene: backbone spline, one tube mesh per section, base, tip frame, motion plane.
+
+Nodes are created once and then updated in place (assigning ``.points``,
+``.vertices``, ``.position``), which viser sends as small updates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import viser
+
+from ..engine import Snapshot
+from ..model import backbone, section_samples
+from .tube import tube_faces, tube_vertices
+
+BACKBONE_POINTS = 96  # backbone samples drawn by the spline (exact model points)
+SPLINE_SEGMENTS = 384  # Catmull-Rom segments (viser's default is only 20 for the whole curve)
+RINGS_PER_SECTION = 24
+SECTION_COLORS = ((231, 111, 81), (42, 157, 143), (38, 70, 83))  # sections 1, 2, 3
+MIN_DRAWN_RADIUS = 0.002  # [m] a zero-radius arm is still drawn as a thin tube
+
+
+def _y_rotation(angle: float) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) turning +x toward +z by ``angle`` [rad] (about -y)."""
+    return (math.cos(angle / 2), 0.0, -math.sin(angle / 2), 0.0)
+
+
+class ArmScene:
+    def __init__(self, server: viser.ViserServer, snapshot: Snapshot):
+        scene = server.scene
+        q = snapshot.q
+        self._faces = tube_faces(RINGS_PER_SECTION)
+        scene.set_up_direction("+z")
+        scene.add_grid(
+            "/motion_plane",
+            width=3.0,
+            height=3.0,
+            plane="xz",
+            cell_size=0.1,
+            section_size=0.5,
+            position=(0.5, 0.0, 0.0),
+        )
+        scene.add_label("/motion_plane/label", "motion plane x-z (y: bending axis)", position=(0.0, 0.0, 0.3))
+        scene.add_box(
+            "/base", color=(120, 120, 120), dimensions=(0.02, 0.16, 0.16), position=(-0.01, 0.0, 0.0)
+        )
+        self.spline = scene.add_spline_catmull_rom(
+            "/arm/backbone",
+            backbone(q, BACKBONE_POINTS),
+            segments=SPLINE_SEGMENTS,
+            thickness=0.004,
+            color=(20, 20, 20),
+        )
+        xyz, heading = section_samples(q, RINGS_PER_SECTION)
+        radius = max(snapshot.params.radius, MIN_DRAWN_RADIUS)
+        self.tubes = [
+            scene.add_mesh_simple(
+                f"/arm/section{i + 1}",
+                tube_vertices(xyz[i], heading[i], radius),
+                self._faces,
+                color=SECTION_COLORS[i],
+                opacity=0.85,
+                side="double",
+                cast_shadow=False,  # shadows cost most of a software-rendered frame
+                receive_shadow=False,
+            )
+            for i in range(3)
+        ]
+        x, z, angle = (
+            snapshot.diagnostics.tip if snapshot.diagnostics else (xyz[2, -1, 0], xyz[2, -1, 2], 0.0)
+        )
+        self.tip = scene.add_frame(
+            "/arm/tip", axes_length=0.06, axes_radius=0.004, position=(x, 0.0, z), wxyz=_y_rotation(angle)
+        )
+        self._frame_camera(server, q)
+
+    @staticmethod
+    def _frame_camera(server: viser.ViserServer, q: np.ndarray) -> None:
+        """Look at the arm from -y (x to the right, z up) from far enough to see it whole."""
+        reach = float(np.sum(q[:3]))
+        center = np.array([0.5 * reach, 0.0, 0.1 * reach])
+        server.initial_camera.position = tuple(center + np.array([0.0, -1.25 * reach, 0.3 * reach]))
+        server.initial_camera.look_at = tuple(center)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    def update(self, snapshot: Snapshot) -> None:
+        """Move every node to the snapshot's configuration (call inside server.atomic())."""
+        q = snapshot.q
+        self.spline.points = backbone(q, BACKBONE_POINTS)
+        xyz, heading = section_samples(q, RINGS_PER_SECTION)
+        radius = max(snapshot.params.radius, MIN_DRAWN_RADIUS)
+        for i, tube in enumerate(self.tubes):
+            tube.vertices = tube_vertices(xyz[i], heading[i], radius)
+        angle = float(heading[2, -1])
+        self.tip.position = (float(xyz[2, -1, 0]), 0.0, float(xyz[2, -1, 2]))
+        self.tip.wxyz = _y_rotation(angle)

@@ -1,0 +1,83 @@
+"""A bounded record of a live simulation: a preallocated ring buffer.
+
+Memory is fixed at construction (``capacity`` rows of `N_COLUMNS` float64),
+so a session left running for hours never grows; once full, the oldest
+samples are overwritten and counted in ``dropped``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import ArmParams
+from .simulate import Trajectory
+
+# Row layout: t, q (6), qd (6), tau (6), tip x, tip z, tip heading, kinetic, potential.
+COL_T = 0
+COL_Q = slice(1, 7)
+COL_QD = slice(7, 13)
+COL_TAU = slice(13, 19)
+COL_OUTPUTS = slice(19, 24)
+N_COLUMNS = 24
+
+
+class Recorder:
+    """Ring buffer of samples; not thread-safe (the engine guards it with its lock)."""
+
+    def __init__(self, capacity: int):
+        if capacity < 2:
+            raise ValueError(f"capacity must be >= 2 samples, got {capacity}")
+        self._rows = np.empty((capacity, N_COLUMNS))
+        self._next = 0  # index the next row is written to
+        self._count = 0
+        self.dropped = 0
+
+    @property
+    def capacity(self) -> int:
+        return self._rows.shape[0]
+
+    @property
+    def nbytes(self) -> int:
+        return self._rows.nbytes
+
+    @property
+    def full(self) -> bool:
+        return self._count == self.capacity
+
+    def __len__(self) -> int:
+        return self._count
+
+    def clear(self) -> None:
+        self._next = 0
+        self._count = 0
+        self.dropped = 0
+
+    def append(self, rows: np.ndarray) -> None:
+        """Append rows (k, N_COLUMNS) in time order."""
+        overflow = max(0, self._count + rows.shape[0] - self.capacity)
+        rows = rows[-self.capacity :]
+        k = rows.shape[0]
+        first = min(k, self.capacity - self._next)
+        self._rows[self._next : self._next + first] = rows[:first]
+        self._rows[: k - first] = rows[first:]
+        self.dropped += overflow
+        self._count = min(self.capacity, self._count + k)
+        self._next = (self._next + k) % self.capacity
+
+    def latest(self, n: int | None = None) -> np.ndarray:
+        """A chronological copy of the last n rows (all rows if n is None)."""
+        n = self._count if n is None else min(n, self._count)
+        idx = (self._next - n + np.arange(n)) % self.capacity
+        return self._rows[idx]
+
+    def to_trajectory(self, params: ArmParams, info: dict | None = None) -> Trajectory:
+        rows = self.latest()
+        return Trajectory(
+            t=rows[:, COL_T].copy(),
+            q=np.ascontiguousarray(rows[:, COL_Q]),
+            qd=np.ascontiguousarray(rows[:, COL_QD]),
+            tau=np.ascontiguousarray(rows[:, COL_TAU]),
+            params=params,
+            info=dict(info or {}),
+            outputs=np.ascontiguousarray(rows[:, COL_OUTPUTS]),
+        )

@@ -1,0 +1,104 @@
+"""The browser app without a browser: layering, binding, readouts."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+
+import pytest
+
+
+def test_model_and_engine_do_not_import_viser():
+    """Kernels, model, simulation and engine never depend on the UI (a fresh interpreter proves it)."""
+    code = (
+        "import sys\n"
+        "import octarm_app, octarm_app.engine, octarm_app.simulate, octarm_app.checks\n"
+        "import octarm_app.kernels.arm, octarm_app.kernels.integrators, octarm_app.io.presets\n"
+        "bad = sorted(m for m in sys.modules if m == 'viser' or m.startswith('viser.'))\n"
+        "assert not bad, bad\n"
+        "assert 'octarm_app.app' not in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def _listening_addresses(port: int) -> set[str]:
+    """IPv4 addresses with a socket listening on ``port``, from /proc/net/tcp."""
+    found = set()
+    with open("/proc/net/tcp") as f:
+        lines = f.read().splitlines()[1:]
+    for line in lines:
+        local, state = line.split()[1], line.split()[3]
+        addr_hex, port_hex = local.split(":")
+        if state == "0A" and int(port_hex, 16) == port:  # 0A = LISTEN
+            b = bytes.fromhex(addr_hex)[::-1]
+            found.add(".".join(str(x) for x in b))
+    return found
+
+
+@pytest.fixture
+def running_app():
+    """Start `serve` with its defaults (but a free port) in a thread; yields its URL."""
+    from octarm_app.app import serve
+
+    stop = threading.Event()
+    ready: dict = {}
+    thread = threading.Thread(
+        target=serve, kwargs={"port": 0, "stop": stop, "on_ready": lambda url: ready.setdefault("url", url)}
+    )
+    thread.start()
+    deadline = time.monotonic() + 120
+    while "url" not in ready and thread.is_alive() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert "url" in ready, "the app did not come up"
+    yield ready["url"]
+    stop.set()
+    thread.join(30)
+    assert not thread.is_alive(), "serve() did not return after stop"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/net/tcp")
+def test_server_binds_loopback_by_default(running_app):
+    """With no host given, the server listens on 127.0.0.1 only and answers there."""
+    port = int(running_app.rsplit(":", 1)[1])
+    assert _listening_addresses(port) == {"127.0.0.1"}
+    with urllib.request.urlopen(running_app, timeout=10) as response:
+        assert response.status == 200
+
+
+def test_non_loopback_host_warns(monkeypatch, capsys):
+    """Binding anything but loopback prints the no-authentication warning (server construction mocked)."""
+    from octarm_app.app import server as app_server
+
+    created = {}
+
+    class FakeServer:
+        def __init__(self, host, port, verbose):
+            created.update(host=host, port=port)
+            raise SystemExit(0)
+
+    monkeypatch.setattr(app_server.viser, "ViserServer", FakeServer)
+    with pytest.raises(SystemExit):
+        app_server.serve(host="0.0.0.0", port=8123)
+    assert created == {"host": "0.0.0.0", "port": 8123}
+    assert "no authentication" in capsys.readouterr().err
+    assert app_server.is_loopback("127.0.0.1") and app_server.is_loopback("::1")
+    assert app_server.is_loopback("localhost") and not app_server.is_loopback("0.0.0.0")
+
+
+def test_readouts_show_state_and_checks():
+    """The readout table names the quantities with units and shows the failure message when paused."""
+    from octarm_app import engine as eng
+    from octarm_app.app.readouts import format_readouts
+    from octarm_app.io.presets import load_preset
+
+    e = eng.SimEngine(load_preset("octarm_interactive"))
+    snap = e.snapshot()
+    text = format_readouts(snap)
+    for needle in ("simulated time", "d1 d2 d3 [m]", "k1 k2 k3 [1/m]", "det M", "skew residual", "recording"):
+        assert needle in text
+    assert f"{snap.diagnostics.det_mass_matrix:.4e}" in text
+    e._fail("section length d1 reached the minimum length")
+    assert "minimum length" in format_readouts(e.snapshot())

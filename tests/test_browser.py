@@ -1,0 +1,129 @@
+"""End to end in real headless Chromium: sliders move the arm, Download CSV gives the trajectory.
+
+Needs Debian's ``chromium`` and the ``playwright`` package (never
+``playwright install``); skipped with the reason when either is missing.
+`.ci/run` installs both, so there these tests always run.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+
+import numpy as np
+import pytest
+
+from octarm_app.io.trajectory_csv import COLUMNS, read_trajectory_csv
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(
+        CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)"
+    ),
+]
+sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright package is not installed")
+
+from test_app import running_app  # noqa: E402, F401  (fixture)
+
+
+@pytest.fixture
+def page(running_app):  # noqa: F811
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 900}, accept_downloads=True)
+        page.goto(running_app)
+        page.wait_for_function("!document.body.innerText.includes('Connecting')", timeout=60_000)
+        page.wait_for_function(
+            "window.__viserSceneTree?.getState()['/arm/backbone'] !== undefined", timeout=60_000
+        )
+        yield page
+        browser.close()
+
+
+def backbone_points(page) -> np.ndarray:
+    props = page.evaluate("window.__viserSceneTree.getState()['/arm/backbone'].message.props")
+    return np.asarray(props["points"], dtype=float).reshape(-1, 3)
+
+
+def slider(page, label: str):
+    """The slider whose row is labelled ``label`` (viser renders a <label> beside each slider)."""
+    row = page.locator("label", has_text=label).first.locator("xpath=ancestor::div[.//*[@role='slider']][1]")
+    return row.locator("[role='slider']").first
+
+
+def test_sliders_are_labelled(page):
+    """Each input and physical parameter has its labelled slider, with units."""
+    for label in (
+        "tau_1 [N]",
+        "tau_2 [N]",
+        "tau_3 [N]",
+        "tau_4 [N m^2]",
+        "tau_5",
+        "tau_6",
+        "mass [kg]",
+        "radius [m]",
+    ):
+        assert slider(page, label).count() == 1, label
+
+
+def test_tau3_slider_moves_the_arm_and_csv_downloads(page, tmp_path):
+    """Pushing tau_3 up and pressing Play extends the arm in the browser's scene; the CSV has it all."""
+    before = backbone_points(page)
+    s3 = slider(page, "tau_3")
+    value0 = float(s3.get_attribute("aria-valuenow"))
+    s3.focus()
+    for _ in range(20):  # page.keyboard skips per-press actionability waits (slow at software-GL fps)
+        page.keyboard.press("ArrowRight")
+    assert float(s3.get_attribute("aria-valuenow")) > value0
+    page.get_by_role("button", name="Play").click()
+    deadline = time.monotonic() + 30
+    moved = 0.0
+    while time.monotonic() < deadline:
+        after = backbone_points(page)
+        moved = float(np.max(np.abs(after - before)))
+        if moved > 1e-3:
+            break
+        time.sleep(0.2)
+    assert moved > 1e-3, "the backbone did not move in the browser's scene"
+    tip_before = before[-1]
+    tip_after = backbone_points(page)[-1]
+    assert np.linalg.norm(tip_after) > np.linalg.norm(tip_before), "a push on d3 extends the arm"
+    time.sleep(1.0)
+    page.get_by_role("button", name="Pause").click()
+
+    with page.expect_download(timeout=30_000) as info:
+        page.get_by_role("button", name="Download CSV").click()
+    path = tmp_path / "download.csv"
+    info.value.save_as(path)
+    header = path.read_text().splitlines()[0].split(",")
+    assert tuple(header) == COLUMNS
+    data = read_trajectory_csv(path)
+    assert data["t"].shape[0] > 10
+    assert np.all(np.diff(data["t"]) > 0)
+    assert data["tau3"].max() > value0, "the slider's input is in the record"
+    assert data["d3"][-1] > data["d3"][0]
+
+
+def test_screenshot_shows_the_arm(page, tmp_path):
+    """A screenshot is not blank: the tube's section colours cover a visible part of the view."""
+    time.sleep(1.0)
+    path = tmp_path / "app.png"
+    page.screenshot(path=str(path))
+    from PIL import Image  # viser depends on imageio, which brings pillow
+
+    img = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    # Section 2's teal (42, 157, 143), lit and shaded: green-blue dominant over red.
+    teal = (img[..., 1] - img[..., 0] > 60) & (img[..., 2] - img[..., 0] > 50)
+    assert teal.mean() > 0.001, f"section 2's colour covers only {teal.mean():.2%} of the screenshot"

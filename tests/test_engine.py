@@ -1,0 +1,232 @@
+"""SimEngine without a browser: threading, commands, pacing, failures, bounded memory."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from octarm_app import engine as eng
+from octarm_app.io.presets import load_preset
+from octarm_app.recorder import COL_T
+
+
+@pytest.fixture(scope="module")
+def preset():
+    eng.warm_up()
+    return load_preset("octarm_interactive")
+
+
+@pytest.fixture
+def engine(preset):
+    e = eng.SimEngine(preset)
+    e.start()
+    yield e
+    e.stop()
+
+
+def post_and_wait(e: eng.SimEngine, command) -> None:
+    assert e.wait_applied(e.post(command), timeout=5.0), f"{command} not applied within 5 s"
+
+
+def test_start_stop_joins_thread(preset):
+    """stop() ends the engine thread, even while it runs unpaced, and is idempotent."""
+    e = eng.SimEngine(preset)
+    e.start()
+    assert e.alive
+    post_and_wait(e, eng.SetSpeed(math.inf))
+    post_and_wait(e, eng.Play())
+    e.stop()
+    assert not e.alive
+    e.stop()
+    assert not e.alive
+
+
+def test_pause_step_reset(engine, preset):
+    """Paused time stands still; Step advances exactly STEP_SECONDS; Reset restores the preset's state."""
+    snap = engine.snapshot()
+    assert snap.t == 0.0 and not snap.running
+    time.sleep(0.3)
+    assert engine.snapshot().t == 0.0
+    post_and_wait(engine, eng.SetTau(2, 1.0))
+    post_and_wait(engine, eng.Step())
+    snap = engine.snapshot()
+    assert snap.t == pytest.approx(eng.STEP_SECONDS, abs=1e-12)
+    assert not np.array_equal(snap.q, preset.q0), "a push on d3 must move the arm"
+    time.sleep(0.2)
+    assert engine.snapshot().t == snap.t, "Step must not start the simulation"
+    post_and_wait(engine, eng.Reset())
+    snap = engine.snapshot()
+    assert snap.t == 0.0
+    np.testing.assert_array_equal(snap.q, preset.q0)
+    np.testing.assert_array_equal(snap.qd, preset.qd0)
+    assert snap.recorded == 1, "reset starts a new recording with the initial sample"
+
+
+def test_commands_from_many_threads_apply_in_posting_order(engine):
+    """Concurrent posts are applied in sequence order: the highest sequence number wins."""
+    post_and_wait(engine, eng.Play())
+    n_threads, per_thread = 8, 100
+    last_posted: dict[int, tuple[int, tuple]] = {}
+    lock = threading.Lock()
+
+    def worker(k: int) -> None:
+        rng = np.random.default_rng(k)
+        for _ in range(per_thread):
+            values = tuple(float(v) for v in rng.uniform(-0.5, 0.5, 6))
+            seq = engine.post(eng.SetTauVector(values))
+            with lock:
+                if seq > last_posted.get(0, (0, ()))[0]:
+                    last_posted[0] = (seq, values)
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(n_threads)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    seq, values = last_posted[0]
+    assert engine.wait_applied(seq, timeout=5.0)
+    snap = engine.snapshot()
+    assert snap.applied_seq >= seq
+    np.testing.assert_array_equal(snap.tau_sliders, values)
+    assert np.all(np.isfinite(snap.q)) and np.all(np.isfinite(snap.qd))
+    assert snap.failure is None
+
+
+@pytest.mark.parametrize("speed", [1.0, 2.0])
+def test_pacing_follows_wall_clock(engine, speed):
+    """Over 3 s of wall time, simulated time = speed x wall time within 5 % (no stall resyncs)."""
+    post_and_wait(engine, eng.SetSpeed(speed))
+    post_and_wait(engine, eng.Play())
+    t0_sim, t0_wall = engine.snapshot().t, time.monotonic()
+    time.sleep(3.0)
+    snap = engine.snapshot()
+    wall = time.monotonic() - t0_wall
+    sim = snap.t - t0_sim
+    if snap.resyncs:
+        pytest.skip(f"the machine stalled the engine for > {eng.MAX_LAG_SECONDS} s ({snap.resyncs} resyncs)")
+    assert sim == pytest.approx(speed * wall, rel=0.05)
+    assert snap.realtime_factor == pytest.approx(speed, rel=0.1)
+
+
+def test_blow_up_pauses_and_keeps_the_trajectory(engine, preset):
+    """A force that collapses section 1 pauses the engine with a message; all valid samples stay."""
+    post_and_wait(engine, eng.SetSpeed(math.inf))
+    post_and_wait(engine, eng.SetTau(0, -60.0))  # K d = 100 N/m x 0.3 m: this collapses d1
+    post_and_wait(engine, eng.Play())
+    deadline = time.monotonic() + 20.0
+    while engine.snapshot().failure is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    snap = engine.snapshot()
+    assert snap.failure is not None and "d1" in snap.failure and "minimum length" in snap.failure
+    assert not snap.running and engine.alive
+    traj = engine.trajectory()
+    assert len(traj) >= 2
+    assert np.all(np.isfinite(traj.q)) and np.all(np.isfinite(traj.qd))
+    assert np.all(traj.q[:, :3] > preset.params.min_length)
+    assert traj.q[-1, 0] < traj.q[0, 0], "the recording reaches toward the collapse"
+    # Play is refused until the user resets; reset clears the failure.
+    post_and_wait(engine, eng.Play())
+    assert not engine.snapshot().running
+    post_and_wait(engine, eng.SetTau(0, 0.0))
+    post_and_wait(engine, eng.Reset())
+    post_and_wait(engine, eng.Play())
+    snap = engine.snapshot()
+    assert snap.failure is None and snap.running
+
+
+def test_exception_in_engine_thread_is_reported_not_fatal(preset, monkeypatch):
+    """An unexpected error inside a tick pauses with 'internal error'; the thread keeps serving commands."""
+    e = eng.SimEngine(preset)
+    calls = {"n": 0}
+    real = e._integrate
+
+    def flaky(n):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise RuntimeError("boom")
+        real(n)
+
+    monkeypatch.setattr(e, "_integrate", flaky)
+    e.start()
+    try:
+        post_and_wait(e, eng.Play())
+        deadline = time.monotonic() + 5.0
+        while e.snapshot().failure is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        snap = e.snapshot()
+        assert snap.failure is not None and "internal error" in snap.failure and "boom" in snap.failure
+        assert e.alive
+        post_and_wait(e, eng.Reset())
+        assert e.snapshot().failure is None
+    finally:
+        e.stop()
+
+
+def test_memory_cap_holds(preset):
+    """With a small recorder the engine keeps exactly `capacity` newest samples, in time order."""
+    capacity = 500
+    e = eng.SimEngine(preset, recorder_capacity=capacity)
+    e.start()
+    try:
+        post_and_wait(e, eng.SetSpeed(math.inf))
+        post_and_wait(e, eng.Play())
+        deadline = time.monotonic() + 20.0
+        while e.snapshot().t < 5.0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        post_and_wait(e, eng.Pause())
+        snap = e.snapshot()
+        assert snap.t >= 5.0
+        assert snap.recorded == capacity
+        assert snap.recorder_dropped > 0
+        traj = e.trajectory()
+        assert len(traj) == capacity
+        np.testing.assert_allclose(np.diff(traj.t), eng.RECORD_EVERY * eng.PHYSICS_DT, rtol=1e-9)
+        assert traj.t[-1] == pytest.approx(snap.t, abs=eng.RECORD_EVERY * eng.PHYSICS_DT)
+        rows = e.recent(1.0)
+        assert rows[-1, COL_T] == traj.t[-1]
+    finally:
+        e.stop()
+
+
+def test_recording_matches_an_offline_simulation(preset):
+    """The engine's samples equal `simulate` (RK4, same dt, same inputs) at the recorded times."""
+    from octarm_app import Schedule, simulate
+
+    e = eng.SimEngine(preset)
+    e.start()
+    try:
+        tau = (0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
+        post_and_wait(e, eng.SetTauVector(tau))
+        for _ in range(20):
+            post_and_wait(e, eng.Step())
+    finally:
+        e.stop()
+    traj = e.trajectory()
+    assert traj.t[-1] == pytest.approx(20 * eng.STEP_SECONDS)
+    ref = simulate(
+        preset.params,
+        preset.q0,
+        preset.qd0,
+        Schedule.constant(tau),
+        t_end=20 * eng.STEP_SECONDS,
+        dt=eng.PHYSICS_DT,
+    )
+    idx = np.round(traj.t / eng.PHYSICS_DT).astype(int)
+    np.testing.assert_allclose(traj.q[1:], ref.q[idx[1:]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(traj.kinetic_energy, ref.kinetic_energy[idx], rtol=1e-9, atol=1e-15)
+
+
+def test_param_update_applies_and_bad_update_is_a_notice(engine):
+    """UpdateParams changes the engine's parameters; an invalid one leaves them and raises a notice."""
+    post_and_wait(engine, eng.UpdateParams({"radius": 0.05}))
+    assert engine.snapshot().params.radius == 0.05
+    before = engine.snapshot()
+    post_and_wait(engine, eng.UpdateParams({"mass": -1.0}))
+    snap = engine.snapshot()
+    assert snap.params == before.params
+    assert snap.notice_seq == before.notice_seq + 1 and "mass" in snap.notice
+    assert snap.failure is None
