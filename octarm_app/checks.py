@@ -19,14 +19,16 @@ from .simulate import Trajectory
 
 
 def mass_matrix_rate_fd(q, qd, params: ArmParams) -> np.ndarray:
-    """M' = dM/dt along q' by a central difference of `mass_matrix` (error ~1e-9 relative)."""
+    """M' = dM/dt along q' by a central difference of `mass_matrix` (error ~1e-10 relative)."""
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
-    speed = float(np.max(np.abs(qd)))
-    if speed == 0.0:
+    # Time step that changes no length by more than 1e-5 of itself and no bending
+    # angle k_i d_i by more than 1e-5 rad: truncation ~1e-10, rounding ~1e-11 relative.
+    d = q[:3]
+    rate = float(np.max(np.concatenate([np.abs(qd[:3]) / d, np.abs(qd[3:]) * d, np.abs(q[3:] * qd[:3])])))
+    if rate == 0.0:
         return np.zeros((6, 6))
-    # Step in time units: moves q by at most ~1e-5 of its own scale.
-    eps = 1e-5 * max(float(np.max(np.abs(q))), 1e-3) / speed
+    eps = 1e-5 / rate
     return (mass_matrix(q + eps * qd, params) - mass_matrix(q - eps * qd, params)) / (2.0 * eps)
 
 

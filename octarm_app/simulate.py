@@ -163,27 +163,59 @@ def _run_table(method, y0, t_grid, schedule_table, breaks, pvec, rtol, atol, max
     return written, status, out_y, out_tau, stats
 
 
+class _NotPositiveDefiniteError(Exception):
+    pass
+
+
 def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_tau, stats):
-    """Reference path: scipy's DOP853 over the same right-hand side, restarted at breaks."""
+    """Reference path: scipy's DOP853 over the same right-hand side, restarted at breaks.
+
+    Within a piece (a, b) between input discontinuities the input is smooth;
+    at t = b the right-hand side takes the input's limit from the left. A
+    terminal event stops the run where a section reaches the minimum length.
+    """
     from scipy.integrate import solve_ivp
 
     ydot = np.empty(ki.N_STATE)
     tau = np.empty(6)
     scratch = (np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6))
+    min_length = pvec[layout.P_MIN_LENGTH]
 
-    def fun(t, y):
-        ki._rhs(t, y, pvec, schedule_table, tau, ydot, *scratch)
-        return ydot.copy()
+    def length_event(i):
+        def event(t, y):
+            return y[i] - min_length
 
+        event.terminal = True
+        event.direction = -1
+        return event
+
+    events = [length_event(i) for i in range(3)]
     inner = breaks[(breaks > t_grid[0]) & (breaks < t_grid[-1])]
     edges = np.unique(np.concatenate([t_grid[:1], inner, t_grid[-1:]]))
     y = y0.copy()
     written = 0
     for a, b in zip(edges[:-1], edges[1:]):
+
+        def fun(t, y, b=b):
+            if not ki._rhs(t, np.ascontiguousarray(y), pvec, schedule_table, t >= b, tau, ydot, *scratch):
+                raise _NotPositiveDefiniteError
+            return ydot.copy()
+
         sel = np.nonzero(((t_grid > a) | ((t_grid == a) & (written == 0))) & (t_grid <= b))[0]
-        sol = solve_ivp(
-            fun, (a, b), y, method="DOP853", t_eval=t_grid[sel], rtol=rtol, atol=atol, dense_output=True
-        )
+        try:
+            sol = solve_ivp(
+                fun,
+                (a, b),
+                y,
+                method="DOP853",
+                t_eval=t_grid[sel],
+                rtol=rtol,
+                atol=atol,
+                dense_output=True,
+                events=events,
+            )
+        except _NotPositiveDefiniteError:
+            return written, layout.STATUS_NOT_SPD
         stats[0] += sol.t.shape[0]
         stats[2] += sol.nfev
         for j in range(sol.t.shape[0]):
@@ -194,6 +226,8 @@ def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_
             out_y[sel[j]] = yj
             ki.tau_at(t_grid[sel[j]], schedule_table, out_tau[sel[j]])
             written = sel[j] + 1
+        if sol.status == 1:  # a length event fired
+            return written, layout.STATUS_MIN_LENGTH
         if sol.status != 0:
             return written, layout.STATUS_NONFINITE
         y = np.ascontiguousarray(sol.sol(b))  # the last step ends exactly at b

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
-import time
 import urllib.request
 
 import pytest
@@ -36,27 +34,6 @@ def _listening_addresses(port: int) -> set[str]:
             b = bytes.fromhex(addr_hex)[::-1]
             found.add(".".join(str(x) for x in b))
     return found
-
-
-@pytest.fixture
-def running_app():
-    """Start `serve` with its defaults (but a free port) in a thread; yields its URL."""
-    from octarm_app.app import serve
-
-    stop = threading.Event()
-    ready: dict = {}
-    thread = threading.Thread(
-        target=serve, kwargs={"port": 0, "stop": stop, "on_ready": lambda url: ready.setdefault("url", url)}
-    )
-    thread.start()
-    deadline = time.monotonic() + 120
-    while "url" not in ready and thread.is_alive() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert "url" in ready, "the app did not come up"
-    yield ready["url"]
-    stop.set()
-    thread.join(30)
-    assert not thread.is_alive(), "serve() did not return after stop"
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/net/tcp")

@@ -35,11 +35,9 @@ pytestmark = [
 ]
 sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright package is not installed")
 
-from test_app import running_app  # noqa: E402, F401  (fixture)
-
 
 @pytest.fixture
-def page(running_app):  # noqa: F811
+def page(running_app):
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 900}, accept_downloads=True)

@@ -91,32 +91,52 @@ def _umask() -> int:
     return mask
 
 
+def atomic_write_files(files: dict[Path, bytes]) -> None:
+    """Write several files so that an interruption leaves none of them half-written.
+
+    Every file goes to a temporary file in its target folder first; only when
+    all are complete are they renamed into place, in the order given.
+    """
+    temps: list[tuple[str, Path]] = []
+    try:
+        for path, data in files.items():
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+            temps.append((tmp, path))
+            with os.fdopen(fd, "wb") as f:
+                os.fchmod(f.fileno(), 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+        for tmp, path in temps:
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in temps:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:  # already renamed into place
+                pass
+        raise
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     """Write data to path through a temporary file in the same folder and a rename."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            os.fchmod(f.fileno(), 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_files({path: data})
     return path
 
 
 def write_trajectory(traj: Trajectory, path: str | Path, metadata: bool = True) -> Path:
-    """Write the CSV and (unless metadata is False) its sidecar JSON; returns the CSV path."""
+    """Write the CSV and (unless metadata is False) its sidecar JSON; returns the CSV path.
+
+    Both are complete on disk before either replaces an existing file, so an
+    interrupted write leaves the previous pair (or nothing) in place.
+    """
     path = Path(path)
+    files = {path: csv_bytes(traj)}
     if metadata:
-        atomic_write_bytes(sidecar_path(path), json.dumps(run_metadata(traj), indent=2).encode())
-    return atomic_write_bytes(path, csv_bytes(traj))
+        files[sidecar_path(path)] = json.dumps(run_metadata(traj), indent=2).encode()
+    atomic_write_files(files)
+    return path
 
 
 def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:

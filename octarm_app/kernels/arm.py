@@ -40,6 +40,9 @@ _x, _w = np.polynomial.legendre.leggauss(N_NODES)
 GL_U = 0.5 * (_x + 1.0)
 GL_W = 0.5 * _w
 
+_HALF = (N_NODES + 1) // 2  # nodes whose cos/sin are computed; the others mirror them
+assert _HALF <= 6 and np.allclose(GL_U + GL_U[::-1], 1.0, rtol=0, atol=1e-15)
+
 # Columns of the Jacobian that section i (0-based) depends on: d_0, k_0, ..., d_i, k_i.
 ACTIVE = np.array([0, 3, 1, 4, 2, 5])
 
@@ -85,8 +88,12 @@ def arc_functions(a):
     closed forms (E_n = (exp(ia) - n E_(n-1)) / (ia)) elsewhere, so a = 0 is
     an ordinary point (MODEL.md, Geometry).
     """
-    c = np.cos(a)
-    s = np.sin(a)
+    return arc_functions_cs(a, np.cos(a), np.sin(a))
+
+
+@njit(cache=True, nogil=True)
+def arc_functions_cs(a, c, s):
+    """`arc_functions` with c = cos(a) and s = sin(a) already known."""
     if abs(a) < SERIES_RADIUS:
         a2 = a * a
         e0r = _horner(SERIES_RE, 0, a2)
@@ -106,13 +113,13 @@ def arc_functions(a):
 
 
 @njit(cache=True, nogil=True)
-def _local_point(u, d, k, dd, kd):
+def _local_point(u, d, k, dd, kd, c, s):
     """Position and time derivatives of w_i(u) in the section's start frame.
 
-    Returns (w, dw/dd, dw/dk, w', w'' at q'' = 0, cos(u theta), sin(u theta)),
+    c, s: cos and sin of u k d. Returns (w, dw/dd, dw/dk, w', w'' at q'' = 0),
     each 2-vector as two scalars (x, z).
     """
-    c, s, S, C, Sp, Cp, Spp, Cpp = arc_functions(u * k * d)
+    _, _, S, C, Sp, Cp, Spp, Cpp = arc_functions_cs(u * k * d, c, s)
     u2d2 = u * u * d * d
     wx = d * u * S
     wz = d * u * C
@@ -156,18 +163,24 @@ def arm_terms(q, qd, pvec, M, h, G):
     r2q = 0.25 * pvec[P_RADIUS] * pvec[P_RADIUS]
     gx = pvec[P_GRAVITY]
     gz = pvec[P_GRAVITY + 1]
+    gravity = gx != 0.0 or gz != 0.0
     length = q[0] + q[1] + q[2]
     length_dot = qd[0] + qd[1] + qd[2]
 
     # Rows: Jp_x, Jp_z, Jphi; then per earlier section l: the u = 1 columns
     # R dw/dd, R dw/dk and the pivot P_(l+1) about which its bending turns
     # everything beyond it.
-    work = np.zeros((9, N_DOF), dtype=M.dtype)
+    # Last rows: cos and sin of u theta at the first half of the nodes, from which
+    # the mirrored nodes (u' = 1 - u) follow by angle addition.
+    work = np.empty((11, N_DOF), dtype=M.dtype)  # every entry is written before it is read
     jx, jz, jf = work[0], work[1], work[2]
     cdx, cdz, ckx, ckz, pvx, pvz = work[3], work[4], work[5], work[6], work[7], work[8]
+    cos_half, sin_half = work[9], work[10]
 
     px = pz = vx = vz = ax = az = dtype_zero  # P_i, its velocity and bias acceleration
-    phi = phid = phidd = dtype_zero  # heading at P_i and its derivatives
+    phid = phidd = dtype_zero  # rate of the heading at P_i, and its q'' = 0 acceleration
+    cphi = dtype_zero + 1.0  # cos and sin of the heading at P_i
+    sphi = dtype_zero
     potential = dtype_zero
     for i in range(3):
         d = q[i]
@@ -180,16 +193,28 @@ def arm_terms(q, qd, pvec, M, h, G):
         else:
             mi = pvec[P_SECTION_MASS + i] + dtype_zero
             mi_dot = dtype_zero
-        cphi = np.cos(phi)
-        sphi = np.sin(phi)
         theta_dot = kd * d + k * dd
         n_act = 2 * (i + 1)
         kinetic_i = dtype_zero  # int |v|^2 + r^2/4 omega^2 du (unit mass)
         gravity_i = dtype_zero  # int g . p du
+        cos_t = np.cos(k * d)
+        sin_t = np.sin(k * d)
         for node in range(N_NODES + 1):
             last = node == N_NODES
-            u = 1.0 if last else GL_U[node]
-            wx, wz, wdx, wdz, wkx, wkz, wdotx, wdotz, waccx, waccz = _local_point(u, d, k, dd, kd)
+            if last:
+                u, c, s = 1.0, cos_t, sin_t
+            elif node < _HALF:
+                u = GL_U[node]
+                c = np.cos(u * k * d)
+                s = np.sin(u * k * d)
+                cos_half[node] = c
+                sin_half[node] = s
+            else:  # GL nodes are symmetric: u = 1 - u_m
+                u = GL_U[node]
+                m = N_NODES - 1 - node
+                c = cos_t * cos_half[m] + sin_t * sin_half[m]
+                s = sin_t * cos_half[m] - cos_t * sin_half[m]
+            wx, wz, wdx, wdz, wkx, wkz, wdotx, wdotz, waccx, waccz = _local_point(u, d, k, dd, kd, c, s)
             rx = cphi * wx - sphi * wz  # R(phi) w
             rz = sphi * wx + cphi * wz
             rdotx = cphi * wdotx - sphi * wdotz
@@ -232,12 +257,11 @@ def arm_terms(q, qd, pvec, M, h, G):
             hx = wm * axn + wmd * vxn
             hz = wm * azn + wmd * vzn
             hf = r2q * (wm * alpha + wmd * omega)
-            gxw = -wm * gx
-            gzw = -wm * gz
             for ia in range(n_act):
                 a = ACTIVE[ia]
                 h[a] += jx[a] * hx + jz[a] * hz + jf[a] * hf
-                G[a] += jx[a] * gxw + jz[a] * gzw
+                if gravity:
+                    G[a] -= wm * (jx[a] * gx + jz[a] * gz)
                 sx = wm * jx[a]
                 sz = wm * jz[a]
                 sf = wm * r2q * jf[a]
@@ -245,7 +269,8 @@ def arm_terms(q, qd, pvec, M, h, G):
                     b = ACTIVE[ib]
                     M[a, b] += sx * jx[b] + sz * jz[b] + sf * jf[b]
             kinetic_i += GL_W[node] * (vxn * vxn + vzn * vzn + r2q * omega * omega)
-            gravity_i += GL_W[node] * (gx * pxn + gz * pzn)
+            if gravity:
+                gravity_i += GL_W[node] * (gx * pxn + gz * pzn)
         potential -= mi * gravity_i
         if uniform:
             # dm_i/dd_j = m (delta_ij / d - d_i / d^2); curvatures carry no mass.
@@ -253,7 +278,7 @@ def arm_terms(q, qd, pvec, M, h, G):
                 dmi = mass * ((1.0 if j == i else 0.0) / length - d / (length * length))
                 h[j] -= 0.5 * dmi * kinetic_i
                 G[j] -= dmi * gravity_i
-        phi += k * d
+        cphi, sphi = cphi * cos_t - sphi * sin_t, sphi * cos_t + cphi * sin_t
         phid += theta_dot
         phidd += 2.0 * kd * dd
     # ACTIVE ordering fills either triangle; make M symmetric.

@@ -32,14 +32,18 @@ KIND_CONSTANT, KIND_RAMP, KIND_SINE, KIND_SMOOTH_PULSE = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True)
-def tau_at(t, table, tau):
-    """Fill tau (6) with the inputs at time t [s]: each segment acts on [start, end)."""
+def tau_at(t, table, tau, left=False):
+    """Fill tau (6) with the inputs at time t [s]: each segment acts on [start, end).
+
+    With ``left`` the limit from the left is taken instead (windows (start, end]):
+    the input that a step ending at t has seen, which its last stage must use.
+    """
     for j in range(N_DOF):
         tau[j] = 0.0
     for r in range(table.shape[0]):
         start = table[r, COL_START]
         end = table[r, COL_END]
-        if t < start or t >= end:
+        if (t <= start or t > end) if left else (t < start or t >= end):
             continue
         kind = int(table[r, COL_KIND])
         value = table[r, COL_VALUE]
@@ -68,9 +72,9 @@ def state_status(y, pvec):
 
 
 @njit(cache=True, nogil=True)
-def _rhs(t, y, pvec, table, tau, ydot, M, h, G, rhs):
-    """y' = [q', q''] at time t; returns False if M is not positive definite."""
-    tau_at(t, table, tau)
+def _rhs(t, y, pvec, table, left, tau, ydot, M, h, G, rhs):
+    """y' = [q', q''] at time t (inputs from the left if ``left``); False if M is not positive definite."""
+    tau_at(t, table, tau, left)
     for j in range(N_DOF):
         ydot[j] = y[N_DOF + j]
     return forward_dynamics_into(y[:N_DOF], y[N_DOF:], tau, pvec, ydot[N_DOF:], M, h, G, rhs)
@@ -104,16 +108,16 @@ def rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau):
     for n in range(n_steps):
         t = t_grid[n]
         dt = t_grid[n + 1] - t
-        ok = _rhs(t, y, pvec, table, tau, k1, M, h, G, rhs)
+        ok = _rhs(t, y, pvec, table, False, tau, k1, M, h, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k1[j]
-        ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, tau, k2, M, h, G, rhs)
+        ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, False, tau, k2, M, h, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k2[j]
-        ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, tau, k3, M, h, G, rhs)
+        ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, False, tau, k3, M, h, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + dt * k3[j]
-        ok &= _rhs(t_grid[n + 1], ytmp, pvec, table, tau, k4, M, h, G, rhs)
+        ok &= _rhs(t_grid[n + 1], ytmp, pvec, table, True, tau, k4, M, h, G, rhs)
         if not ok:
             return n + 1, STATUS_NOT_SPD
         for j in range(N_STATE):
@@ -196,7 +200,7 @@ def dp54_integrate(
     status = state_status(y, pvec)
     if status != STATUS_OK:
         return 1, status
-    if not _rhs(t, y, pvec, table, tau, k[0], M, h, G, rhs):
+    if not _rhs(t, y, pvec, table, False, tau, k[0], M, h, G, rhs):
         return 1, STATUS_NOT_SPD
     n_f += 1
     step = h_init
@@ -221,7 +225,8 @@ def dp54_integrate(
                 for r in range(s):
                     acc += step_now * _A[s, r] * k[r, j]
                 ytmp[j] = acc
-            ok &= _rhs(t + _C[s] * step_now, ytmp, pvec, table, tau, k[s], M, h, G, rhs)
+            # Stages at the step's end (c = 1) see the input from the left.
+            ok &= _rhs(t + _C[s] * step_now, ytmp, pvec, table, _C[s] == 1.0, tau, k[s], M, h, G, rhs)
         n_f += 6
         # ytmp now holds the 5th-order solution (the last stage point, FSAL).
         err = 0.0
@@ -272,7 +277,7 @@ def dp54_integrate(
         if i_break < breaks.shape[0] and t >= breaks[i_break]:
             while i_break < breaks.shape[0] and breaks[i_break] <= t:
                 i_break += 1
-            _rhs(t, y, pvec, table, tau, k[0], M, h, G, rhs)  # the input jumps here
+            _rhs(t, y, pvec, table, False, tau, k[0], M, h, G, rhs)  # the input jumps here
             n_f += 1
         factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**-0.2)
         # A step shortened to land on a break says nothing about the next one.
