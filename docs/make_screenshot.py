@@ -2,8 +2,8 @@
 
     python docs/make_screenshot.py            # starts the app on a free port itself
 
-It presses Play with a push on tau_3 and a bend on tau_6 so the picture
-shows a bent, extending arm, then saves a 1400x900 screenshot.
+It sets a push on tau_3 and bends on tau_5 and tau_6, presses Play so the
+picture shows a bent, extended arm, then saves a 1400x900 screenshot.
 """
 
 from __future__ import annotations
@@ -45,14 +45,14 @@ def main() -> int:
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.goto(ready["url"])
             page.wait_for_function("!document.body.innerText.includes('Connecting')", timeout=60_000)
-            for label, presses in (("tau_3", 30), ("tau_6", 60), ("tau_5", -30)):
+            # Type into each slider's number box: arrow keys that miss the slider would turn the camera.
+            for label, value in (("tau_3", "5"), ("tau_6", "0.2"), ("tau_5", "-0.5")):
                 row = page.locator("label", has_text=label).first.locator(
                     "xpath=ancestor::div[.//*[@role='slider']][1]"
                 )
-                handle = row.locator("[role='slider']").first
-                handle.focus()
-                for _ in range(abs(presses)):
-                    page.keyboard.press("ArrowRight" if presses > 0 else "ArrowLeft")
+                box = row.locator("input").last
+                box.fill(value)
+                box.press("Enter")
             page.get_by_role("button", name="Play").click()
             time.sleep(8.0)
             for note in page.locator("button[aria-label='Close']").all():  # the "software WebGL" notice
