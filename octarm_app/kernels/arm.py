@@ -413,20 +413,23 @@ def coriolis_kernel(q, qd, pvec, V):
 
 
 @njit(cache=True, nogil=True)
+def _section_point(px, pz, phi, d, k, u):
+    """(x, z) of the point at fraction u of a section that starts at (px, pz) with heading phi."""
+    _, _, S, C, _, _, _, _ = arc_functions(u * k * d)
+    c = math.cos(phi)
+    s = math.sin(phi)
+    return px + d * u * (c * S - s * C), pz + d * u * (s * S + c * C)
+
+
+@njit(cache=True, nogil=True)
 def tip_pose_kernel(q):
     """(x, z, heading) of the tip [m, m, rad]."""
     px = 0.0
     pz = 0.0
     phi = 0.0
     for i in range(3):
-        d = q[i]
-        theta = q[3 + i] * d
-        _, _, S, C, _, _, _, _ = arc_functions(theta)
-        c = math.cos(phi)
-        s = math.sin(phi)
-        px += d * (c * S - s * C)
-        pz += d * (s * S + c * C)
-        phi += theta
+        px, pz = _section_point(px, pz, phi, q[i], q[3 + i], 1.0)
+        phi += q[3 + i] * q[i]
     return px, pz, phi
 
 
@@ -447,24 +450,14 @@ def backbone_kernel(q, out):
     for j in range(n):
         s_arc = total * j / (n - 1) if n > 1 else 0.0
         while section < 2 and s_arc > start + q[section]:
-            d = q[section]
-            theta = q[3 + section] * d
-            _, _, S, C, _, _, _, _ = arc_functions(theta)
-            c = math.cos(phi)
-            s = math.sin(phi)
-            px += d * (c * S - s * C)
-            pz += d * (s * S + c * C)
-            phi += theta
-            start += d
+            px, pz = _section_point(px, pz, phi, q[section], q[3 + section], 1.0)
+            phi += q[3 + section] * q[section]
+            start += q[section]
             section += 1
         d = q[section]
         u = min(max((s_arc - start) / d, 0.0), 1.0)
-        _, _, S, C, _, _, _, _ = arc_functions(u * q[3 + section] * d)
-        c = math.cos(phi)
-        s = math.sin(phi)
-        out[j, 0] = px + d * u * (c * S - s * C)
+        out[j, 0], out[j, 2] = _section_point(px, pz, phi, d, q[3 + section], u)
         out[j, 1] = 0.0
-        out[j, 2] = pz + d * u * (s * S + c * C)
 
 
 @njit(cache=True, nogil=True)
@@ -492,14 +485,10 @@ def section_samples_kernel(q, out_xyz, out_heading):
     for i in range(3):
         d = q[i]
         k = q[3 + i]
-        c = math.cos(phi)
-        s = math.sin(phi)
         for j in range(n):
             u = j / (n - 1)
-            _, _, S, C, _, _, _, _ = arc_functions(u * k * d)
-            out_xyz[i, j, 0] = px + d * u * (c * S - s * C)
+            out_xyz[i, j, 0], out_xyz[i, j, 2] = _section_point(px, pz, phi, d, k, u)
             out_xyz[i, j, 1] = 0.0
-            out_xyz[i, j, 2] = pz + d * u * (s * S + c * C)
             out_heading[i, j] = phi + u * k * d
         px = out_xyz[i, n - 1, 0]
         pz = out_xyz[i, n - 1, 2]
