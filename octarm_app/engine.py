@@ -52,6 +52,10 @@ SPEED_RANGE = (0.1, 10.0)  # allowed paced speed factors; math.inf runs unpaced
 InputSource = Literal["sliders", "schedule"]
 
 
+class InvalidCommandError(ValueError):
+    """A command with invalid values: reported as a notice, the state is unchanged."""
+
+
 # Commands: GUI callbacks post these; only the engine thread applies them.
 @dataclass(frozen=True)
 class SetTau:
@@ -317,25 +321,38 @@ class SimEngine:
         self._events.append({"t": self._step * PHYSICS_DT, "event": what})
 
     def _apply(self, command: Command) -> None:
+        """Apply one command; a `InvalidCommandError` leaves the state as it was."""
         if isinstance(command, SetTau):
+            if command.index not in range(6) or not math.isfinite(command.value):
+                raise InvalidCommandError(f"tau index must be 0..5 and its value finite, got {command}")
             self._tau_sliders[command.index] = command.value
         elif isinstance(command, SetTauVector):
-            self._tau_sliders[:] = command.values
+            values = np.asarray(command.values, dtype=float)
+            if values.shape != (6,) or not np.all(np.isfinite(values)):
+                raise InvalidCommandError(f"tau must be 6 finite numbers, got {command.values}")
+            self._tau_sliders[:] = values
         elif isinstance(command, UpdateParams):
             try:
                 params = self._params.replace(**command.changes)
-            except ValueError as exc:  # e.g. two racing edits; the old parameters stay
-                self._notice = f"parameters not changed: {exc}"
-                self._notice_seq += 1
-                return
+            except (TypeError, ValueError) as exc:  # e.g. two racing edits; the old parameters stay
+                raise InvalidCommandError(f"parameters not changed: {exc}") from None
             self._params = params
             self._pvec = params.to_vector()
             self._event(f"params: {command.changes}")
             self._update_diagnostics(force=True)
         elif isinstance(command, SetSpeed):
+            lo, hi = SPEED_RANGE
+            if not (lo <= command.factor <= hi or command.factor == math.inf):
+                raise InvalidCommandError(
+                    f"speed factor must be in [{lo}, {hi}] (or inf), got {command.factor}"
+                )
             self._speed = command.factor
             self._wall_ref = None
         elif isinstance(command, SetInputSource):
+            if command.source not in ("sliders", "schedule"):
+                raise InvalidCommandError(
+                    f"input source must be 'sliders' or 'schedule', got {command.source!r}"
+                )
             self._input_source = command.source
             self._event(f"input source: {command.source}")
         elif isinstance(command, Play):
@@ -368,6 +385,10 @@ class SimEngine:
             try:
                 with self._lock:
                     self._apply(command)
+            except InvalidCommandError as exc:
+                with self._lock:
+                    self._notice = str(exc)
+                    self._notice_seq += 1
             except Exception as exc:
                 log.exception("engine command %r failed", command)
                 self._fail(f"internal error while applying {type(command).__name__}: {exc}")

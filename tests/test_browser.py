@@ -36,18 +36,27 @@ pytestmark = [
 sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright package is not installed")
 
 
+def open_app(browser, url: str):
+    page = browser.new_page(viewport={"width": 1400, "height": 900}, accept_downloads=True)
+    page.goto(url)
+    page.wait_for_function("!document.body.innerText.includes('Connecting')", timeout=60_000)
+    page.wait_for_function(
+        "window.__viserSceneTree?.getState()['/arm/backbone'] !== undefined", timeout=60_000
+    )
+    return page
+
+
 @pytest.fixture
-def page(running_app):
+def browser():
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport={"width": 1400, "height": 900}, accept_downloads=True)
-        page.goto(running_app)
-        page.wait_for_function("!document.body.innerText.includes('Connecting')", timeout=60_000)
-        page.wait_for_function(
-            "window.__viserSceneTree?.getState()['/arm/backbone'] !== undefined", timeout=60_000
-        )
-        yield page
+        yield browser
         browser.close()
+
+
+@pytest.fixture
+def page(browser, running_app):
+    return open_app(browser, running_app)
 
 
 def backbone_points(page) -> np.ndarray:
@@ -125,3 +134,20 @@ def test_screenshot_shows_the_arm(page, tmp_path):
     # Section 2's teal (42, 157, 143), lit and shaded: green-blue dominant over red.
     teal = (img[..., 1] - img[..., 0] > 60) & (img[..., 2] - img[..., 0] > 50)
     assert teal.mean() > 0.001, f"section 2's colour covers only {teal.mean():.2%} of the screenshot"
+
+
+def test_two_browsers_share_one_simulation(browser, running_app):
+    """A slider moved in one browser shows in another: one simulation, shared like a lab instrument."""
+    first = open_app(browser, running_app)
+    second = open_app(browser, running_app)
+    row = first.locator("label", has_text="tau_2").first.locator(
+        "xpath=ancestor::div[.//*[@role='slider']][1]"
+    )
+    box = row.locator("input:not([type='hidden'])").last  # the number box beside the slider
+    box.fill("1.5")
+    box.press("Enter")
+    other = slider(second, "tau_2")
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and float(other.get_attribute("aria-valuenow")) != 1.5:
+        time.sleep(0.2)
+    assert float(other.get_attribute("aria-valuenow")) == 1.5

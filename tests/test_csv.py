@@ -86,10 +86,10 @@ def test_csv_round_trip_is_bit_exact(traj, tmp_path):
 
 
 def test_csv_round_trip_with_pandas(traj, tmp_path):
-    """The same file read by pandas.read_csv (skipped if pandas is not installed)."""
-    pd = pytest.importorskip("pandas")
+    """The same file read by pandas.read_csv with no options, to the last bit (pandas >= 3 parses exactly)."""
+    pd = pytest.importorskip("pandas", minversion="3.0")
     path = traj.to_csv(tmp_path / "out.csv")
-    df = pd.read_csv(path, float_precision="round_trip")
+    df = pd.read_csv(path)
     assert list(df.columns) == EXPECTED_COLUMNS
     for name, arr in _expected_arrays(traj).items():
         assert np.array_equal(df[name].to_numpy(), arr), name

@@ -230,3 +230,29 @@ def test_param_update_applies_and_bad_update_is_a_notice(engine):
     assert snap.params == before.params
     assert snap.notice_seq == before.notice_seq + 1 and "mass" in snap.notice
     assert snap.failure is None
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        eng.SetTau(2, math.nan),
+        eng.SetTau(7, 1.0),
+        eng.SetTauVector((1.0, 2.0)),
+        eng.SetTauVector((math.inf,) * 6),
+        eng.SetSpeed(0.0),
+        eng.SetSpeed(-1.0),
+        eng.SetSpeed(math.nan),
+        eng.SetInputSource("file:///etc/passwd"),
+        eng.UpdateParams({"no_such_field": 1.0}),
+    ],
+)
+def test_invalid_commands_are_rejected_with_a_notice(engine, command):
+    """Bad values from a client change nothing, pause nothing, and are reported as a notice."""
+    before = engine.snapshot()
+    post_and_wait(engine, command)
+    snap = engine.snapshot()
+    assert snap.notice_seq == before.notice_seq + 1 and snap.notice
+    np.testing.assert_array_equal(snap.tau_sliders, before.tau_sliders)
+    assert snap.speed == before.speed and snap.input_source == before.input_source
+    assert snap.params == before.params
+    assert snap.failure is None and engine.alive

@@ -153,6 +153,9 @@ class ControlPanel:
         if self._syncing:
             return
         name = self.preset.value
+        if name not in self._preset_names:  # only the offered names: never a path from the browser
+            self._notify(event, "Preset not loaded", f"unknown preset {name!r}")
+            return
         try:
             preset = self._custom_presets.get(name) or load_preset(name)
         except ValueError as exc:
