@@ -87,7 +87,7 @@ PAGE_JS = r"""
     B.t0 = performance.now();
     B.frames = 0; B.batches = 0; B.messages = 0; B.sceneMessages = 0;
     B.backboneMessages = 0; B.distinct = 0; B.polls = 0;
-    B.arrivals = []; B.changes = []; B.keys = [];
+    B.arrivals = []; B.changes = []; B.keys = []; B.guiSends = [];
   };
   B.reset();
   B.lastPoints = null; B.lastSig = null;
@@ -96,7 +96,7 @@ PAGE_JS = r"""
     messages: B.messages, scene_messages: B.sceneMessages,
     backbone_messages: B.backboneMessages, distinct: B.distinct, polls: B.polls,
     arrivals: B.arrivals.slice(0, 4000), changes: B.changes.slice(0, 4000),
-    keys: B.keys.slice(0, 1000), hidden: document.hidden,
+    keys: B.keys.slice(0, 1000), gui_sends: B.guiSends.slice(0, 1000), hidden: document.hidden,
   });
   // Key presses: when the browser created the event and when the page's JS got to handle it
   // (epoch milliseconds, comparable with the server's time.time()).
@@ -106,6 +106,12 @@ PAGE_JS = r"""
   const Orig = window.Worker;
   if (Orig) {
     window.Worker = class extends Orig {
+      postMessage(data, ...rest) {
+        if (data && data.type === "send" && data.message && data.message.type === "GuiUpdateMessage") {
+          B.guiSends.push(performance.timeOrigin + performance.now());
+        }
+        return super.postMessage(data, ...rest);
+      }
       constructor(...args) {
         super(...args);
         this.addEventListener("message", (ev) => {
@@ -174,6 +180,7 @@ def child_main(ctl_file: str, preset: str) -> int:
     plots: list = []  # (monotonic start, seconds) of every publish_plots
     sent: list = []  # monotonic time each backbone update is serialized for a client's websocket
     ws_sends: list = []  # (monotonic start, seconds awaited, bytes) of every websocket send
+    ws_recvs: deque = deque(maxlen=10_000)  # (monotonic, wall) when a client's message is received
 
     class BenchEngine(eng.SimEngine):
         """The package's engine, plus timestamps of SetTau posts and applications."""
@@ -243,6 +250,14 @@ def child_main(ctl_file: str, preset: str) -> int:
             ws_sends.append((t0, time.monotonic() - t0, len(message)))
 
     Connection.send = ws_send
+    original_recv = Connection.recv
+
+    async def ws_recv(self, *args, **kwargs):
+        data = await original_recv(self, *args, **kwargs)
+        ws_recvs.append((time.monotonic(), time.time()))
+        return data
+
+    Connection.recv = ws_recv
 
     info: dict = {}
 
@@ -381,7 +396,9 @@ def child_main(ctl_file: str, preset: str) -> int:
         idx = watch["index"]
         post = next((p for p in list(posts) if p[0] >= after and p[1] == idx), None)
         apply = next((a for a in list(applies) if a[0] >= after and a[1] == idx), None)
+        recv = next((r for r in list(ws_recvs) if r[0] >= after), None)
         return {
+            "received_wall": recv[1] if recv else None,
             "ok": ok,
             "seen": watch["seen"],
             "posted": post[0] if post else None,
@@ -836,10 +853,13 @@ def measure_e2e(server: Server, browser: Browser, presses: int, seed: int) -> li
         out.append(r)
         time.sleep(rng.uniform(0.1, 0.2))  # > viser's 50 ms client-side throttle of GUI updates
     server.rpc("watch_stop")
-    keys = browser.read_counters()["keys"]
-    for r, key in zip(out, keys):  # one keydown per press, in order
+    counters = browser.read_counters()
+    for r, key in zip(out, counters["keys"]):  # one keydown per press, in order
         r["created_wall"] = key["created"] / 1e3
         r["handled_wall"] = key["handled"] / 1e3
+        r["to_worker_wall"] = next(
+            (t / 1e3 for t in counters["gui_sends"] if t / 1e3 >= r["handled_wall"]), None
+        )
     return out
 
 
@@ -867,8 +887,16 @@ def e2e_rows(add, e2e: list[dict], label: str, judged: bool) -> None:
         "  of which keydown created -> handled by the page's JS", mstats(span("created_wall", "handled_wall"))
     )
     add(
-        "  of which page handled -> SetTau posted on the server (websocket, viser callback)",
-        mstats(span("handled_wall", "posted_wall")),
+        "  of which page handled -> GuiUpdateMessage passed to the websocket worker",
+        mstats(span("handled_wall", "to_worker_wall")),
+    )
+    add(
+        "  of which passed to the worker -> received by the server's websocket",
+        mstats(span("to_worker_wall", "received_wall")),
+    )
+    add(
+        "  of which received -> SetTau posted by the slider callback (viser thread pool)",
+        mstats(span("received_wall", "posted_wall")),
     )
     add("  of which posted -> applied (engine queue)", mstats(span("posted", "applied")))
     add("  (playwright keyboard.press() call itself)", mstats(span("pressed", "press_returned")))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 import urllib.request
 
 import pytest
@@ -79,3 +80,36 @@ def test_readouts_show_state_and_checks():
     assert f"{snap.diagnostics.det_mass_matrix:.4e}" in text
     e._fail("section length d1 reached the minimum length")
     assert "minimum length" in format_readouts(e.snapshot())
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_and_sigterm_stop_cleanly(sig):
+    """`octarm-app` in a real process: Ctrl-C (SIGINT) or SIGTERM stops it with exit code 0, no traceback."""
+    import signal
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "octarm_app", "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        output = []
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            output.append(line)
+            if "open http://127.0.0.1:" in line:
+                break
+        assert any("open http://127.0.0.1:" in line for line in output), "".join(output)
+        time.sleep(0.5)
+        proc.send_signal(getattr(signal, sig))
+        rest, _ = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    text = "".join(output) + rest
+    assert proc.returncode == 0, text
+    assert "Traceback" not in text
+    assert "octarm_app: stopped" in text

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import signal
 import sys
 import threading
 import time
@@ -187,6 +188,10 @@ def serve(
     server = viser.ViserServer(host=host, port=port, verbose=False)
     engine = eng.SimEngine(loaded)
     stop = stop or threading.Event()
+    previous_sigterm = None
+    if threading.current_thread() is threading.main_thread():
+        # `docker stop` and service managers send SIGTERM: shut down as cleanly as on Ctrl-C.
+        previous_sigterm = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     try:
         app = ArmApp(server, engine, loaded)
         engine.start()
@@ -205,4 +210,6 @@ def serve(
     finally:
         engine.stop()
         server.stop()
+        if previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
         print("octarm_app: stopped", flush=True)
