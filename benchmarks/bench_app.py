@@ -88,6 +88,7 @@ PAGE_JS = r"""
     B.frames = 0; B.batches = 0; B.messages = 0; B.sceneMessages = 0;
     B.backboneMessages = 0; B.distinct = 0; B.polls = 0;
     B.arrivals = []; B.changes = []; B.keys = []; B.guiSends = [];
+    B.longTasks = 0; B.longTaskMs = 0; B.longestTask = 0;
   };
   B.reset();
   B.lastPoints = null; B.lastSig = null;
@@ -97,12 +98,22 @@ PAGE_JS = r"""
     backbone_messages: B.backboneMessages, distinct: B.distinct, polls: B.polls,
     arrivals: B.arrivals.slice(0, 4000), changes: B.changes.slice(0, 4000),
     keys: B.keys.slice(0, 1000), gui_sends: B.guiSends.slice(0, 1000), hidden: document.hidden,
+    long_tasks: B.longTasks, long_task_ms: B.longTaskMs, longest_task_ms: B.longestTask,
   });
   // Key presses: when the browser created the event and when the page's JS got to handle it
   // (epoch milliseconds, comparable with the server's time.time()).
   document.addEventListener("keydown", (e) => {
     B.keys.push({ created: performance.timeOrigin + e.timeStamp, handled: performance.timeOrigin + performance.now() });
   }, true);
+  // Long tasks (> 50 ms) on the page's main thread: rendering, React, message handling.
+  try {
+    new PerformanceObserver((list) => {
+      for (const e of list.getEntries()) {
+        if (e.startTime < B.t0) continue;
+        B.longTasks++; B.longTaskMs += e.duration; B.longestTask = Math.max(B.longestTask, e.duration);
+      }
+    }).observe({ type: "longtask" });
+  } catch (e) { /* no Long Tasks API */ }
   const Orig = window.Worker;
   if (Orig) {
     window.Worker = class extends Orig {
@@ -254,7 +265,9 @@ def child_main(ctl_file: str, preset: str) -> int:
 
     async def ws_recv(self, *args, **kwargs):
         data = await original_recv(self, *args, **kwargs)
-        ws_recvs.append((time.monotonic(), time.time()))
+        # Client messages are plain msgpack: the type name is in the bytes.
+        if isinstance(data, bytes) and b"GuiUpdateMessage" in data:
+            ws_recvs.append((time.monotonic(), time.time()))
         return data
 
     Connection.recv = ws_recv
@@ -774,6 +787,9 @@ def page_rates(c: dict) -> dict:
         "arrivals": c["arrivals"],
         "changes": c["changes"],
         "hidden": c["hidden"],
+        "long_task_share": c["long_task_ms"] / c["elapsed_ms"],
+        "long_tasks": c["long_tasks"] / s,
+        "longest_task": c["longest_task_ms"] / 1e3,
     }
 
 
@@ -1069,6 +1085,11 @@ def run(args) -> int:
     )
     add("  publish_scene duration median / p95 / max", mstats(pub["durations"]))
     add("  interval between publishes median / p95 / max", mstats(pub["intervals"]))
+    bursts = sum(1 for x in pub["intervals"] if x < 0.010)
+    add(
+        "  catch-up publishes (< 10 ms after the previous one, after a stall)",
+        f"{bursts} ({bursts / max(pub['count'], 1):.0%})",
+    )
     if pub["plot_durations"]:
         add(
             "  publish_plots (4 uPlots): calls / s; duration median / p95 / max",
@@ -1101,6 +1122,11 @@ def run(args) -> int:
         add(
             "client: rendered frames / s (requestAnimationFrame)",
             f"{page['fps']:.2f} fps (document.hidden = {page['hidden']})",
+        )
+        add(
+            "client: main thread busy in long tasks (> 50 ms; Long Tasks API)",
+            f"{page['long_task_share']:.0%} of the time; {page['long_tasks']:.1f} long tasks /s, "
+            f"longest {ms(page['longest_task'])}",
         )
         add(
             "client: all messages / s; message batches / s",

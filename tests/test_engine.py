@@ -256,3 +256,19 @@ def test_invalid_commands_are_rejected_with_a_notice(engine, command):
     assert snap.speed == before.speed and snap.input_source == before.input_source
     assert snap.params == before.params
     assert snap.failure is None and engine.alive
+
+
+def test_load_preset_switches_scenario_and_input_source(engine):
+    """LoadPreset replaces parameters and state; a time-varying schedule drives the inputs."""
+    step = load_preset("paper_step_extension")
+    post_and_wait(engine, eng.LoadPreset(step))
+    snap = engine.snapshot()
+    assert snap.preset_name == "paper_step_extension" and snap.input_source == "schedule"
+    assert snap.params == step.params
+    np.testing.assert_array_equal(snap.q, step.q0)
+    np.testing.assert_array_equal(snap.tau, step.schedule(0.0))
+    for _ in range(3):
+        post_and_wait(engine, eng.Step())
+    traj = engine.trajectory()
+    np.testing.assert_array_equal(traj.tau, np.array([step.schedule(t) for t in traj.t]))
+    assert traj.info["input_source"] == "schedule" and traj.info["schedule"] == step.schedule.to_dict()

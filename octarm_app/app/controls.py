@@ -60,9 +60,7 @@ class ControlPanel:
             self.input_source = gui.add_dropdown(
                 "input source", tuple(INPUT_SOURCES), initial_value="sliders"
             )
-            self.input_source.on_update(
-                lambda _: self._post(eng.SetInputSource(INPUT_SOURCES[self.input_source.value]))
-            )
+            self.input_source.on_update(self._on_input_source)
         with gui.add_folder("Inputs"):
             self.tau = []
             for i, label in enumerate(TAU_LABELS):
@@ -124,6 +122,14 @@ class ControlPanel:
             "Reset": eng.Reset(),
         }[event.target.value]
         self._post(command)
+
+    def _on_input_source(self, _event) -> None:
+        source = INPUT_SOURCES.get(self.input_source.value)
+        if source is None:
+            return
+        for slider in self.tau:  # in schedule mode the preset drives the inputs
+            slider.disabled = source == "schedule"
+        self._post(eng.SetInputSource(source))
 
     def _on_zero(self, _event) -> None:
         self._post(eng.SetTauVector((0.0,) * 6))
@@ -206,6 +212,8 @@ class ControlPanel:
             self.gravity.value = p.gravity
             constant = eng.input_source_for(preset) == "sliders"
             self.input_source.value = "sliders" if constant else "preset schedule"
+            for slider in self.tau:
+                slider.disabled = not constant
             if self.preset.value != preset.name:
                 self.preset.value = preset.name
         finally:
