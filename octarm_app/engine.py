@@ -47,6 +47,7 @@ RECORDER_CAPACITY = 360_000  # samples: 30 min at 200 Hz, 69 MB
 DIAGNOSTICS_SECONDS = 0.2  # [s] wall-clock period of det M, skew residual, energies
 RTF_WINDOW_SECONDS = 1.0  # [s] wall-clock window of the achieved real-time factor
 STEP_SECONDS = 0.01  # [s] simulated time advanced by one `Step` command
+MAX_EVENTS = 1000  # parameter / input-source changes kept for the CSV sidecar (newest)
 SPEED_RANGE = (0.1, 10.0)  # allowed paced speed factors; math.inf runs unpaced
 
 InputSource = Literal["sliders", "schedule"]
@@ -300,7 +301,7 @@ class SimEngine:
         self._y = np.concatenate([self._preset.q0, self._preset.qd0]).astype(float)
         self._step = 0
         self._failure = None
-        self._events: list[dict] = []
+        self._events: deque[dict] = deque(maxlen=MAX_EVENTS)
         self._recorder.clear()
         self._wall_ref = None
         self._rtf_window.clear()
