@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Performance benchmark of the browser app (issue 3, "Performance").
 
-One run (about 70 s) starts the real app, connects one headless Chromium page
+One run (about 90 s) starts the real app, connects one headless Chromium page
 and prints one markdown table. Every ratio is between two numbers measured in
 the same run.
 
@@ -13,18 +13,21 @@ Where things run:
 - The **server** is a subprocess of this script (so that its CPU use can be
   read from /proc/PID/stat alone). It is this same file run with ``--child``:
   it calls the real `octarm_app.app.serve` (what ``octarm-app serve`` calls)
-  after installing three measuring hooks from outside the package, a
-  `SimEngine` subclass that keeps a reference to the engine and timestamps
-  `SetTau` posts and applications, and a wrapper of `ArmApp.publish_scene`
-  that counts and times the scene publishes. It answers requests over a local
+  after installing measuring hooks from outside the package: a `SimEngine`
+  subclass that keeps a reference to the engine and timestamps `SetTau` posts
+  and applications; wrappers of `ArmApp.publish_scene` / `publish_plots` that
+  count and time the publishes; and wrappers in viser and websockets that
+  count the backbone updates serialized for a client, the websocket sends and
+  the GUI messages received. It answers requests over a local
   `multiprocessing.connection` socket (snapshots, commands, latency loops).
   Engine-level numbers (simulated time, re-synchronisations, command latency)
   are measured there, in the server's process.
 - The **browser** is Debian's Chromium driven by the playwright package from
   this (parent) process. An init script counts, inside the page, the scene
   messages the websocket worker hands to the page, the distinct backbone
-  point arrays that appear in the client's scene-tree store and the rendered
-  frames (requestAnimationFrame).
+  point arrays that appear in the client's scene-tree store, the rendered
+  frames (requestAnimationFrame), the main thread's long tasks, and the
+  times of key events and of GUI messages passed to the worker.
 
 Progress goes to stderr and the table to stdout. See benchmarks/README.md,
 "bench_app.py", for what each row measures.
@@ -103,7 +106,8 @@ PAGE_JS = r"""
   // Key presses: when the browser created the event and when the page's JS got to handle it
   // (epoch milliseconds, comparable with the server's time.time()).
   document.addEventListener("keydown", (e) => {
-    B.keys.push({ created: performance.timeOrigin + e.timeStamp, handled: performance.timeOrigin + performance.now() });
+    const origin = performance.timeOrigin;
+    B.keys.push({ created: origin + e.timeStamp, handled: origin + performance.now() });
   }, true);
   // Long tasks (> 50 ms) on the page's main thread: rendering, React, message handling.
   try {
@@ -172,6 +176,7 @@ PAGE_JS = r"""
 
 
 def child_main(ctl_file: str, preset: str) -> int:
+    import math
     from collections import deque
     from multiprocessing.connection import Listener
 
@@ -185,7 +190,7 @@ def child_main(ctl_file: str, preset: str) -> int:
     ready = threading.Event()
     stop = threading.Event()
     lock = threading.Lock()
-    posts: deque = deque(maxlen=10_000)  # (monotonic, index, value) of every SetTau posted
+    posts: deque = deque(maxlen=10_000)  # (monotonic, index, value, wall) of every SetTau posted
     applies: deque = deque(maxlen=10_000)  # (monotonic, index, value) of every SetTau applied
     publishes: list = []  # (monotonic start, seconds, q changed) of every publish_scene
     plots: list = []  # (monotonic start, seconds) of every publish_plots
@@ -335,6 +340,7 @@ def child_main(ctl_file: str, preset: str) -> int:
             "tau_sliders": [float(x) for x in s.tau_sliders],
             "failure": s.failure,
             "recorded": s.recorded,
+            "input_source": s.input_source,
         }
 
     def h_threads() -> list:
@@ -423,6 +429,28 @@ def child_main(ctl_file: str, preset: str) -> int:
         watch["on"] = False
         return True
 
+    drive = {"on": False}
+
+    def driver(index: int, amplitude: float, frequency: float) -> None:
+        e = engine()
+        t0 = time.monotonic()
+        while drive["on"]:
+            t = time.monotonic() - t0
+            e.post(eng.SetTau(index, amplitude * math.sin(2 * math.pi * frequency * t)))
+            time.sleep(1 / 30)
+        e.post(eng.SetTau(index, 0.0))
+
+    def h_drive_start(index: int, amplitude: float, frequency: float) -> bool:
+        """Keep the arm moving in sliders mode, like a second user dragging a slider."""
+        drive["on"] = True
+        args = (index, amplitude, frequency)
+        threading.Thread(target=driver, args=args, name="bench-driver", daemon=True).start()
+        return True
+
+    def h_drive_stop() -> bool:
+        drive["on"] = False
+        return True
+
     def h_stop() -> bool:
         stop.set()
         return True
@@ -438,6 +466,8 @@ def child_main(ctl_file: str, preset: str) -> int:
         "watch_arm": h_watch_arm,
         "watch_wait": h_watch_wait,
         "watch_stop": h_watch_stop,
+        "drive_start": h_drive_start,
+        "drive_stop": h_drive_stop,
         "stop": h_stop,
     }
 
@@ -481,7 +511,7 @@ class Server:
         key = os.urandom(16).hex()
         ctl = workdir / "ctl.port"
         self.log_path = workdir / "server.log"
-        self._log = open(self.log_path, "wb")
+        self._log = open(self.log_path, "wb")  # noqa: SIM115 (closed in close())
         self.started = time.monotonic()
         self.proc = subprocess.Popen(
             [sys.executable, str(Path(__file__).resolve()), "--child", str(ctl), "--preset", preset],
@@ -761,6 +791,12 @@ class Browser:
         m = re.match(r"\s*([0-9.]+)\s*s", text or "")
         return (t, float(m.group(1))) if m else None
 
+    def choose(self, label: str, option: str) -> None:
+        """Pick ``option`` in the dropdown labelled ``label`` (a Mantine Select)."""
+        row = self.page.locator("label", has_text=label).first.locator("xpath=ancestor::div[.//input][1]")
+        row.locator("input").first.click(timeout=30_000)
+        self.page.get_by_role("option", name=option, exact=True).click(timeout=30_000)
+
     def slider(self, label: str):
         row = self.page.locator("label", has_text=label).first.locator(
             "xpath=ancestor::div[.//*[@role='slider']][1]"
@@ -888,8 +924,6 @@ def e2e_rows(add, e2e: list[dict], label: str, judged: bool) -> None:
         "p95 < 50 ms" if judged else "",
         (missing == 0 and quantile(seen, 0.95) < TARGET_LATENCY_S) if judged else None,
     )
-    if not judged:
-        return
 
     def span(a, b):
         return [r[b] - r[a] for r in e2e if r.get(a) is not None and r.get(b) is not None]
@@ -939,7 +973,8 @@ def run(args) -> int:
     browser: Browser | None = None
     page = small = unpaced_browser = None
     e2e: list[dict] = []
-    e2e_small: list[dict] = []
+    e2e_idle: list[dict] = []
+    e2e_setup = "not run"
     readout0 = readout1 = None
     try:
         ready = server.rpc("ready", timeout=180)
@@ -1003,17 +1038,16 @@ def run(args) -> int:
         ]
         resyncs = s1["resyncs"] - s0["resyncs"]
 
-        # ---- 3. latency ---------------------------------------------------------------------------
+        # ---- 3. latency (in-process), 5b. unpaced with the browser, diagnostic viewport -----------------
         log(f"in-process latency, {args.latency_samples} samples ...")
         lat = server.rpc("latency", timeout=120, n=args.latency_samples, index=1, max_gap=0.015)
         if browser:
-            log(f"end-to-end latency, {args.presses} key presses ...")
-            e2e = measure_e2e(server, browser, args.presses, seed=2)
+            log(f"unpaced engine with the browser connected, {args.unpaced_seconds:g} s ...")
+            unpaced_browser = measure_unpaced(server, meter, args.unpaced_seconds, browser)
+            server.rpc("command", name="Play")
             if not args.no_small_viewport:
                 w, h = SMALL_VIEWPORT
-                log(
-                    f"diagnostic: {w}x{h} viewport: 4 s of scene updates, {args.presses // 2} key presses ..."
-                )
+                log(f"diagnostic: {w}x{h} viewport, 4 s of scene updates ...")
                 browser.page.set_viewport_size({"width": w, "height": h})
                 time.sleep(1.0)
                 a = server.rpc("snap")
@@ -1024,15 +1058,36 @@ def run(args) -> int:
                 st = server.rpc("publish_stats", t0=a["mono"], t1=b["mono"])
                 small["publish_rate"] = st["count"] / (b["mono"] - a["mono"])
                 small["sent_rate"] = st["sent"] / (b["mono"] - a["mono"])
-                e2e_small = measure_e2e(server, browser, args.presses // 2, seed=3)
                 browser.page.set_viewport_size({"width": VIEWPORT[0], "height": VIEWPORT[1]})
                 time.sleep(1.0)
-        server.rpc("command", name="Pause")
 
-        # ---- 5b. unpaced, with the browser ----------------------------------------------------------
+        # ---- 3. latency, end to end -------------------------------------------------------------------
         if browser:
-            log(f"unpaced engine with the browser connected, {args.unpaced_seconds:g} s ...")
-            unpaced_browser = measure_unpaced(server, meter, args.unpaced_seconds, browser)
+            # The torque sliders are disabled while the preset schedule drives the inputs:
+            # switch to "sliders" in the page, as a user would, and keep the arm moving.
+            try:
+                browser.choose("input source", "sliders")
+                deadline = time.monotonic() + 10
+                while server.rpc("snap")["input_source"] != "sliders" and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                browser.page.wait_for_function(
+                    "() => [...document.querySelectorAll('[role=slider]')].some("
+                    "e => e.getAttribute('aria-disabled') !== 'true')",
+                    timeout=10_000,
+                )
+                e2e_setup = ""
+            except Exception as exc:
+                e2e_setup = f"could not switch the input source to sliders in the page ({type(exc).__name__})"
+            if not e2e_setup:
+                log(f"end-to-end latency, arm driven by a sine on tau_4, {args.presses} key presses ...")
+                server.rpc("drive_start", index=3, amplitude=2.0, frequency=0.5)
+                time.sleep(1.5)
+                e2e = measure_e2e(server, browser, args.presses, seed=2)
+                server.rpc("drive_stop")
+                log(f"end-to-end latency, arm at rest, {args.presses // 2} key presses ...")
+                time.sleep(4.0)  # the arm settles; viser renders on demand
+                e2e_idle = measure_e2e(server, browser, args.presses // 2, seed=3)
+        server.rpc("command", name="Pause")
         final = server.rpc("snap")
     finally:
         if browser:
@@ -1098,9 +1153,9 @@ def run(args) -> int:
     if page:
         add(
             "server: backbone updates written to the page's websocket / s",
-            f"{sent_rate:.2f} /s ({sent_rate / pub_rate:.0%} of the publishes; the rest superseded in "
-            f"viser's buffer); {pub['ws_sends'] / wall:.1f} websocket sends /s, "
-            f"{pub['ws_bytes'] / wall / 1e3:.0f} kB/s",
+            f"{sent_rate:.2f} /s ({sent_rate / pub_rate:.0%} of the publishes, "
+            f"{sent_rate * wall / max(pub['changed'], 1):.0%} of those with a new pose); "
+            f"{pub['ws_sends'] / wall:.1f} websocket sends /s, {pub['ws_bytes'] / wall / 1e3:.0f} kB/s",
             f">= {floor:g} /s",
             sent_rate >= floor,
         )
@@ -1114,7 +1169,8 @@ def run(args) -> int:
         add("  gap between hand-overs median / p95 / max", mstats(gaps(page["arrivals"])))
         add(
             "client: distinct backbone point arrays in the scene-tree store / s",
-            f"{page['applied']:.2f} /s ({page['applied'] / max(page['arrived'], 1e-9):.0%} of those handed over)",
+            f"{page['applied']:.2f} /s "
+            f"({page['applied'] / max(page['arrived'], 1e-9):.0%} of those handed over)",
             f">= {floor:g} /s",
             page["applied"] >= floor,
         )
@@ -1135,15 +1191,15 @@ def run(args) -> int:
         )
         if small:
             add(
-                f"  diagnostic, {SMALL_VIEWPORT[0]}x{SMALL_VIEWPORT[1]} viewport (4 s): fps; sent; handed over; "
-                "in the store",
+                f"  diagnostic, {SMALL_VIEWPORT[0]}x{SMALL_VIEWPORT[1]} viewport (4 s): "
+                "fps; sent; handed over; in the store",
                 f"{small['fps']:.1f} fps; {small['sent_rate']:.1f} /s; {small['arrived']:.1f} /s; "
                 f"{small['applied']:.1f} /s (server publishes {small['publish_rate']:.1f} /s)",
             )
     else:
         add("client side", skip)
 
-    section("3. Latency of a torque change while playing at 1x")
+    section("3. Latency of a torque change while playing at 1x (in-process: preset schedule drives the arm)")
     lat_wall = [x[0] for x in lat if x[2]]
     lat_engine = [x[1] for x in lat if x[2]]
     add(
@@ -1155,15 +1211,12 @@ def run(args) -> int:
     add("  engine's last_command_latency (post -> applied), median / p95 / max", mstats(lat_engine))
     if len(lat_wall) < len(lat):
         add("  commands not applied within 5 s", f"{len(lat) - len(lat_wall)}")
-    if browser:
-        e2e_rows(add, e2e, f"end to end, tau_1 slider, {VIEWPORT[0]}x{VIEWPORT[1]}", judged=True)
-        if e2e_small:
-            e2e_rows(
-                add,
-                e2e_small,
-                f"  diagnostic, {SMALL_VIEWPORT[0]}x{SMALL_VIEWPORT[1]} viewport",
-                judged=False,
-            )
+    if browser and e2e:
+        e2e_rows(add, e2e, "end to end, tau_1 slider (input source: sliders; arm kept moving)", judged=True)
+        if e2e_idle:
+            e2e_rows(add, e2e_idle, "  the same with the arm at rest", judged=False)
+    elif browser:
+        add("end to end", e2e_setup)
     else:
         add("end to end", skip)
 
@@ -1174,6 +1227,8 @@ def run(args) -> int:
     )
     for group, secs in sorted(cpu["threads"].items(), key=lambda kv: -kv[1]):
         wait = cpu["waits"].get(group, math.nan)
+        if secs / cpu["wall"] < 0.001:
+            continue
         add(
             f"  {group}",
             f"{secs / cpu['wall']:.1%}; runnable but waiting for a CPU {wait / cpu['wall']:.1%} of the time",
@@ -1192,7 +1247,8 @@ def run(args) -> int:
         eng_wait = res["cpu"]["waits"].get("engine thread", math.nan) / res["wall"]
         return (
             f"{res['factor']:.1f}x ({res['sim']:.1f} s in {res['wall']:.1f} s; engine thread on a CPU "
-            f"{eng_cpu:.0%}, waiting for one {eng_wait:.0%}; server process {res['cpu']['server'] / res['wall']:.0%})"
+            f"{eng_cpu:.0%}, waiting for one {eng_wait:.0%}; "
+            f"server process {res['cpu']['server'] / res['wall']:.0%})"
         )
 
     add("speed factor without a browser (simulated time / wall time)", unpaced_value(unpaced_alone))
@@ -1203,9 +1259,8 @@ def run(args) -> int:
             unpaced_value(ub) + f"; {ub['factor'] / unpaced_alone['factor']:.0%} of the run without",
         )
         add(
-            "  meanwhile: publishes / s; sent / s; handed to the page / s; in the store / s; fps",
-            f"{ub['publish_rate']:.1f}; {ub['sent_rate']:.1f}; {ub['page']['arrived']:.1f}; "
-            f"{ub['page']['applied']:.1f}; {ub['page']['fps']:.1f}",
+            "  meanwhile: scene publishes / s; rendered fps",
+            f"{ub['publish_rate']:.1f} /s; {ub['page']['fps']:.1f} fps",
         )
     else:
         add("speed factor with the browser connected", skip)
@@ -1232,7 +1287,8 @@ def run(args) -> int:
     print(f"- Date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; total benchmark time {total:.0f} s")
     print(
         f"- Server: `serve()` in a subprocess with measuring hooks, up in {startup:.1f} s; "
-        f"PHYSICS_DT = {ready['PHYSICS_DT'] * 1e3:g} ms, TICK_SECONDS = {ready['TICK_SECONDS'] * 1e3:.2f} ms, "
+        f"PHYSICS_DT = {ready['PHYSICS_DT'] * 1e3:g} ms, "
+        f"TICK_SECONDS = {ready['TICK_SECONDS'] * 1e3:.2f} ms, "
         f"MAX_LAG_SECONDS = {ready['MAX_LAG_SECONDS']:g} s"
     )
     print(
@@ -1252,7 +1308,7 @@ def run(args) -> int:
     for r in rows:
         print(line(r))
     if args.json:
-        raw = {"rows": rows, "page": page, "publish": pub, "latency": lat, "e2e": e2e, "e2e_small": e2e_small}
+        raw = {"rows": rows, "page": page, "publish": pub, "latency": lat, "e2e": e2e, "e2e_idle": e2e_idle}
         Path(args.json).write_text(json.dumps(raw, default=str, indent=1))
     shutil.rmtree(workdir, ignore_errors=True)
     return 0
