@@ -885,7 +885,9 @@ def measure_unpaced(server: Server, meter: CpuMeter, seconds: float, browser: Br
     }
 
 
-def measure_e2e(server: Server, browser: Browser, presses: int, seed: int) -> list[dict]:
+def measure_e2e(
+    server: Server, browser: Browser, presses: int, seed: int, gap: tuple[float, float]
+) -> list[dict]:
     """Key presses on the focused tau_1 slider; times in the parent, the page and the server."""
     slider = browser.slider("tau_1 [N]")
     slider.focus()
@@ -903,7 +905,7 @@ def measure_e2e(server: Server, browser: Browser, presses: int, seed: int) -> li
         r = server.rpc("watch_wait", timeout=10, wait=3.0, after=t0)
         r.update(pressed=t0, pressed_wall=wall0, press_returned=t1)
         out.append(r)
-        time.sleep(rng.uniform(0.1, 0.2))  # > viser's 50 ms client-side throttle of GUI updates
+        time.sleep(rng.uniform(*gap))  # after the engine saw the press
     server.rpc("watch_stop")
     counters = browser.read_counters()
     for r, key in zip(out, counters["keys"]):  # one keydown per press, in order
@@ -915,14 +917,14 @@ def measure_e2e(server: Server, browser: Browser, presses: int, seed: int) -> li
     return out
 
 
-def e2e_rows(add, e2e: list[dict], label: str, judged: bool) -> None:
+def e2e_rows(add, e2e: list[dict], label: str) -> None:
     seen = [r["seen"][0] - r["pressed"] for r in e2e if r["ok"] and r["seen"]]
     missing = len(e2e) - len(seen)
     add(
         f"{label}: key press -> engine snapshot shows the new value (1 kHz poll), median / p95 / max",
         mstats(seen) + (f"; {missing} presses never arrived" if missing else ""),
-        "p95 < 50 ms" if judged else "",
-        (missing == 0 and quantile(seen, 0.95) < TARGET_LATENCY_S) if judged else None,
+        "p95 < 50 ms",
+        missing == 0 and quantile(seen, 0.95) < TARGET_LATENCY_S,
     )
 
     def span(a, b):
@@ -973,7 +975,7 @@ def run(args) -> int:
     browser: Browser | None = None
     page = small = unpaced_browser = None
     e2e: list[dict] = []
-    e2e_idle: list[dict] = []
+    e2e_rapid: list[dict] = []
     e2e_setup = "not run"
     readout0 = readout1 = None
     try:
@@ -1047,12 +1049,12 @@ def run(args) -> int:
             server.rpc("command", name="Play")
             if not args.no_small_viewport:
                 w, h = SMALL_VIEWPORT
-                log(f"diagnostic: {w}x{h} viewport, 4 s of scene updates ...")
+                log(f"diagnostic: {w}x{h} viewport, 3 s of scene updates ...")
                 browser.page.set_viewport_size({"width": w, "height": h})
                 time.sleep(1.0)
                 a = server.rpc("snap")
                 browser.reset_counters()
-                time.sleep(4.0)
+                time.sleep(3.0)
                 small = page_rates(browser.read_counters())
                 b = server.rpc("snap")
                 st = server.rpc("publish_stats", t0=a["mono"], t1=b["mono"])
@@ -1070,23 +1072,22 @@ def run(args) -> int:
                 deadline = time.monotonic() + 10
                 while server.rpc("snap")["input_source"] != "sliders" and time.monotonic() < deadline:
                     time.sleep(0.05)
-                browser.page.wait_for_function(
-                    "() => [...document.querySelectorAll('[role=slider]')].some("
-                    "e => e.getAttribute('aria-disabled') !== 'true')",
-                    timeout=10_000,
-                )
+                tau1 = browser.slider("tau_1 [N]")
+                while tau1.get_attribute("aria-disabled") == "true":
+                    if time.monotonic() > deadline:
+                        raise TimeoutError("the tau_1 slider stayed disabled")
+                    time.sleep(0.1)
                 e2e_setup = ""
             except Exception as exc:
-                e2e_setup = f"could not switch the input source to sliders in the page ({type(exc).__name__})"
+                e2e_setup = f"could not enable the tau sliders in the page ({type(exc).__name__}: {exc})"
             if not e2e_setup:
-                log(f"end-to-end latency, arm driven by a sine on tau_4, {args.presses} key presses ...")
                 server.rpc("drive_start", index=3, amplitude=2.0, frequency=0.5)
-                time.sleep(1.5)
-                e2e = measure_e2e(server, browser, args.presses, seed=2)
+                time.sleep(1.0)
+                log(f"end-to-end latency, {args.presses} isolated key presses ...")
+                e2e = measure_e2e(server, browser, args.presses, seed=2, gap=(0.4, 0.7))
+                log(f"end-to-end latency, {args.rapid_presses} rapid key presses ...")
+                e2e_rapid = measure_e2e(server, browser, args.rapid_presses, seed=3, gap=(0.1, 0.2))
                 server.rpc("drive_stop")
-                log(f"end-to-end latency, arm at rest, {args.presses // 2} key presses ...")
-                time.sleep(4.0)  # the arm settles; viser renders on demand
-                e2e_idle = measure_e2e(server, browser, args.presses // 2, seed=3)
         server.rpc("command", name="Pause")
         final = server.rpc("snap")
     finally:
@@ -1191,7 +1192,7 @@ def run(args) -> int:
         )
         if small:
             add(
-                f"  diagnostic, {SMALL_VIEWPORT[0]}x{SMALL_VIEWPORT[1]} viewport (4 s): "
+                f"  diagnostic, {SMALL_VIEWPORT[0]}x{SMALL_VIEWPORT[1]} viewport (3 s): "
                 "fps; sent; handed over; in the store",
                 f"{small['fps']:.1f} fps; {small['sent_rate']:.1f} /s; {small['arrived']:.1f} /s; "
                 f"{small['applied']:.1f} /s (server publishes {small['publish_rate']:.1f} /s)",
@@ -1212,9 +1213,9 @@ def run(args) -> int:
     if len(lat_wall) < len(lat):
         add("  commands not applied within 5 s", f"{len(lat) - len(lat_wall)}")
     if browser and e2e:
-        e2e_rows(add, e2e, "end to end, tau_1 slider (input source: sliders; arm kept moving)", judged=True)
-        if e2e_idle:
-            e2e_rows(add, e2e_idle, "  the same with the arm at rest", judged=False)
+        e2e_rows(add, e2e, "end to end, tau_1 slider, isolated presses (0.4-0.7 s apart)")
+        if e2e_rapid:
+            e2e_rows(add, e2e_rapid, "end to end, rapid presses (0.1-0.2 s apart, like a held key)")
     elif browser:
         add("end to end", e2e_setup)
     else:
@@ -1308,7 +1309,7 @@ def run(args) -> int:
     for r in rows:
         print(line(r))
     if args.json:
-        raw = {"rows": rows, "page": page, "publish": pub, "latency": lat, "e2e": e2e, "e2e_idle": e2e_idle}
+        raw = {"rows": rows, "page": page, "publish": pub, "latency": lat, "e2e": e2e, "e2e_rapid": e2e_rapid}
         Path(args.json).write_text(json.dumps(raw, default=str, indent=1))
     shutil.rmtree(workdir, ignore_errors=True)
     return 0
@@ -1329,7 +1330,8 @@ def main(argv=None) -> int:
     parser.add_argument("--settle", type=float, default=2.0, help="seconds between Play and the window (2)")
     parser.add_argument("--unpaced-seconds", type=float, default=5.0, help="seconds of each unpaced run (5)")
     parser.add_argument("--latency-samples", type=int, default=200, help="in-process latency samples (200)")
-    parser.add_argument("--presses", type=int, default=20, help="key presses for the end-to-end latency (20)")
+    parser.add_argument("--presses", type=int, default=12, help="isolated key presses, end to end (12)")
+    parser.add_argument("--rapid-presses", type=int, default=8, help="rapid key presses, end to end (8)")
     parser.add_argument("--no-browser", action="store_true", help="skip everything that needs Chromium")
     parser.add_argument("--no-small-viewport", action="store_true", help="skip the small-viewport diagnostic")
     parser.add_argument("--json", help="also write the raw measurements to this file")

@@ -22,6 +22,15 @@ SECTION_COLORS = ((231, 111, 81), (42, 157, 143), (38, 70, 83))  # sections 1, 2
 MIN_DRAWN_RADIUS = 0.002  # [m] a zero-radius arm is still drawn as a thin tube
 
 
+def motion_plane_lines(x_range=(-0.3, 1.5), z_range=(-0.9, 0.9), cell: float = 0.1) -> np.ndarray:
+    """Segments (n, 2, 3) of a grid in the x-z plane (y = 0), the plane the arm moves in [m]."""
+    xs = np.arange(x_range[0], x_range[1] + cell / 2, cell)
+    zs = np.arange(z_range[0], z_range[1] + cell / 2, cell)
+    vertical = [((x, 0.0, z_range[0]), (x, 0.0, z_range[1])) for x in xs]
+    horizontal = [((x_range[0], 0.0, z), (x_range[1], 0.0, z)) for z in zs]
+    return np.array(vertical + horizontal, dtype=np.float32)
+
+
 def _y_rotation(angle: float) -> tuple[float, float, float, float]:
     """Quaternion (w, x, y, z) turning +x toward +z by ``angle`` [rad] (about -y)."""
     return (math.cos(angle / 2), 0.0, -math.sin(angle / 2), 0.0)
@@ -33,14 +42,14 @@ class ArmScene:
         q = snapshot.q
         self._faces = tube_faces(RINGS_PER_SECTION)
         scene.set_up_direction("+z")
-        scene.add_grid(
+        # The motion plane as plain line segments: viser's shader grid shades every pixel of
+        # its plane, which dominates a software-rendered frame.
+        scene.add_line_segments(
             "/motion_plane",
-            width=3.0,
-            height=3.0,
-            plane="xz",
-            cell_size=0.1,
-            section_size=0.5,
-            position=(0.5, 0.0, 0.0),
+            motion_plane_lines(),
+            colors=(190, 190, 190),
+            thickness=1.0,
+            thickness_units="screen",
         )
         scene.add_label("/motion_plane/label", "motion plane x-z (y: bending axis)", position=(0.0, 0.0, 0.3))
         scene.add_box(
@@ -61,7 +70,6 @@ class ArmScene:
                 tube_vertices(xyz[i], heading[i], radius),
                 self._faces,
                 color=SECTION_COLORS[i],
-                opacity=0.85,
                 side="double",
                 cast_shadow=False,  # shadows cost most of a software-rendered frame
                 receive_shadow=False,

@@ -129,7 +129,7 @@ class ArmApp:
             if now >= next_scene:
                 snap = self.publish_scene()
                 next_scene += SCENE_PERIOD
-                if now - next_scene > 1.0:  # after a stall, do not burst
+                if next_scene < now:  # after a stall, skip the missed frames instead of bursting
                     next_scene = now + SCENE_PERIOD
                 if now >= next_readout:
                     self.readouts.content = format_readouts(snap)
