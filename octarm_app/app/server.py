@@ -129,8 +129,8 @@ class ArmApp:
             if now >= next_scene:
                 snap = self.publish_scene()
                 next_scene += SCENE_PERIOD
-                if next_scene < now:  # after a stall, skip the missed frames instead of bursting
-                    next_scene = now + SCENE_PERIOD
+                if next_scene < now - SCENE_PERIOD:  # after a stall: one catch-up frame, not a burst
+                    next_scene = now
                 if now >= next_readout:
                     self.readouts.content = format_readouts(snap)
                     self.controls.recording.content = f"{snap.recorded:,} samples recorded"
