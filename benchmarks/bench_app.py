@@ -56,6 +56,8 @@ for _path in (str(REPO), str(HERE)):  # run from a checkout even when not instal
     if _path not in sys.path:
         sys.path.insert(0, _path)
 
+from common import cpu_model, load_average  # noqa: E402
+
 PRESET = "straight_start"  # sine inputs on the curvatures: the arm never stops moving
 VIEWPORT = (1280, 800)
 SMALL_VIEWPORT = (320, 240)
@@ -728,23 +730,6 @@ def mstats(values) -> str:
     if not vals:
         return "n/a"
     return f"{ms(quantile(vals, 0.5))} / {ms(quantile(vals, 0.95))} / {ms(max(vals))} (n = {len(vals)})"
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def load_average() -> str:
-    try:
-        return " / ".join(f"{x:.2f}" for x in os.getloadavg())
-    except OSError:
-        return "n/a"
 
 
 def log(msg: str) -> None:

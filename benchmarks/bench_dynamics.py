@@ -49,8 +49,10 @@ from common import (  # noqa: E402
     TAU_STEP,
     Table,
     best_time,
+    cpu_model,
     fmt_time,
     interleaved_best,
+    load_average,
 )
 from numba import njit  # noqa: E402
 from numpy_baseline import NumpyArm  # noqa: E402
@@ -61,23 +63,6 @@ from octarm_app.kernels import arm as karm  # noqa: E402
 from octarm_app.kernels import integrators as kint  # noqa: E402
 
 # ---------------------------------------------------------------- reporting
-
-
-def cpu_model() -> str:
-    try:
-        for text_line in Path("/proc/cpuinfo").read_text().splitlines():
-            if text_line.startswith("model name"):
-                return text_line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def load_average() -> str:
-    try:
-        return " / ".join(f"{x:.2f}" for x in os.getloadavg())
-    except OSError:
-        return "n/a"
 
 
 def machine_header(extra: dict[str, str], load_at_start: str) -> str:
