@@ -670,3 +670,31 @@ def test_checks_skew_residual_small_everywhere(data, q, p, errlog):
 
     qd = data.draw(velocities(q))
     errlog.check("checks.skew_residual, random states (rel)", skew_residual(q, qd, p), 1e-7)
+
+
+@pytest.mark.parametrize("garbage", [np.nan, np.inf, -1e308])
+def test_kernels_ignore_old_contents_of_scratch_arrays(garbage):
+    """Kernels get scratch arrays from np.empty: whatever was in them must not reach the results.
+
+    Regression: arm_terms once derived its typed zero from M[0, 0] * 0.0, so NaN or inf
+    left in M's memory turned every output into NaN (seen in CI as a NaN skew residual).
+    """
+    from octarm_app.kernels import arm
+
+    p = oa.ArmParams(mass=1.2, radius=0.04, gravity=(0.0, -9.81), stiffness=(1.0,) * 6)
+    pvec = p.to_vector()
+    q = np.array([0.3, 0.25, 0.4, 1.5, -2.0, 0.7])
+    qd = np.array([0.1, -0.2, 0.05, 0.3, 0.4, -0.6])
+    tau = np.array([0.1, 0.0, -0.1, 0.01, 0.0, 0.02])
+    outputs = []
+    for fill in (0.0, garbage):
+        M, h, G, rhs, qdd = (np.full(shape, fill) for shape in ((6, 6), 6, 6, 6, 6))
+        u = arm.arm_terms(q, qd, pvec, M.copy(), h.copy(), G.copy())
+        Mc, hc, Gc = M.copy(), h.copy(), G.copy()
+        arm.arm_terms(q, qd, pvec, Mc, hc, Gc)
+        ok = arm.forward_dynamics_into(q, qd, tau, pvec, qdd, M, h, G, rhs)
+        outputs.append((u, Mc, hc, Gc, qdd.copy(), ok))
+    (u0, M0, h0, G0, a0, ok0), (u1, M1, h1, G1, a1, ok1) = outputs
+    assert ok0 and ok1 and u0 == u1
+    for clean, dirty in ((M0, M1), (h0, h1), (G0, G1), (a0, a1)):
+        np.testing.assert_array_equal(dirty, clean)

@@ -152,7 +152,10 @@ def arm_terms(q, qd, pvec, M, h, G):
     With uniform mass the weights m_i = m d_i / d depend on q, which adds
     sum_i [m_i' (M_i q') - 1/2 (dm_i/dq) q'^T M_i q'] to h (MODEL.md, Energy).
     """
-    dtype_zero = M[0, 0] * 0.0
+    # A zero of M's type (float, or complex for the complex-step derivative). M may come
+    # from np.empty, so its old contents must never be read (garbage * 0 can be NaN).
+    M[0, 0] = 0.0
+    dtype_zero = M[0, 0]
     for a in range(N_DOF):
         h[a] = dtype_zero
         G[a] = dtype_zero
