@@ -98,18 +98,29 @@ def test_commands_from_many_threads_apply_in_posting_order(engine):
 
 @pytest.mark.parametrize("speed", [1.0, 2.0])
 def test_pacing_follows_wall_clock(engine, speed):
-    """Over 3 s of wall time, simulated time = speed x wall time within 5 % (no stall resyncs)."""
+    """Over 3 s of wall time, simulated time advances at speed x wall time.
+
+    Sampled at 20 Hz: the fitted rate is within 3 % of the speed factor, the
+    engine never lags its wall-clock target by more than its contract
+    (MAX_LAG_SECONDS, plus two ticks), and the real-time factor it reports is
+    within 10 % (it is measured over the last RTF_WINDOW_SECONDS only).
+    """
     post_and_wait(engine, eng.SetSpeed(speed))
     post_and_wait(engine, eng.Play())
-    t0_sim, t0_wall = engine.snapshot().t, time.monotonic()
-    time.sleep(3.0)
-    snap = engine.snapshot()
-    wall = time.monotonic() - t0_wall
-    sim = snap.t - t0_sim
-    if snap.resyncs:
-        pytest.skip(f"the machine stalled the engine for > {eng.MAX_LAG_SECONDS} s ({snap.resyncs} resyncs)")
-    assert sim == pytest.approx(speed * wall, rel=0.05)
-    assert snap.realtime_factor == pytest.approx(speed, rel=0.1)
+    samples = []
+    t_wall0 = time.monotonic()
+    while time.monotonic() - t_wall0 < 3.0:
+        snap = engine.snapshot()
+        samples.append((time.monotonic(), snap.t, snap.realtime_factor))
+        time.sleep(0.05)
+    if engine.snapshot().resyncs:
+        pytest.skip(f"the machine stalled the engine for > {eng.MAX_LAG_SECONDS} s (it resynchronised)")
+    wall, sim, rtf = (np.array(column) for column in zip(*samples))
+    rate = np.polyfit(wall - wall[0], sim, 1)[0]
+    assert rate == pytest.approx(speed, rel=0.03)
+    lag = speed * (wall - wall[0]) - (sim - sim[0])
+    assert np.max(np.abs(lag)) <= speed * (eng.MAX_LAG_SECONDS + 2 * eng.TICK_SECONDS)
+    assert np.median(rtf[wall - wall[0] > eng.RTF_WINDOW_SECONDS]) == pytest.approx(speed, rel=0.1)
 
 
 def test_blow_up_pauses_and_keeps_the_trajectory(engine, preset):
