@@ -2,15 +2,26 @@
 
 Like MuJoCo's passive viewer, one physics thread owns the state and a viewer
 reads copies of it taken under one lock. GUI callbacks (which viser runs
-concurrently on a thread pool) never touch the state: they `post` commands,
-which the engine thread applies in posting order between integration chunks.
-The integration itself runs outside the lock in a ``nogil`` kernel, so
-neither the web server nor a snapshot ever waits for physics.
+concurrently on a thread pool) never touch the state: they build a command
+(`octarm_app.commands`, which checks itself) and `post` it; the engine
+thread applies commands in posting order between integration chunks. The
+integration itself runs outside the lock in a ``nogil`` kernel, so neither
+the web server nor a snapshot ever waits for physics.
+
+Integration: the error-controlled Dormand-Prince 5(4) of
+`kernels.integrators.dp54_advance`, sampled by its dense output on the
+1 kHz physics grid (`PHYSICS_DT`), its step size carried from one tick to
+the next. Error control keeps every setting the GUI offers stable (a light,
+heavily damped arm only costs smaller steps), and at the default preset it
+is more accurate than the fixed 1 ms RK4 it replaces (docs/model.md,
+"Integrators").
 
 Pacing: simulated time follows wall-clock time times ``speed``. Each tick the
-engine runs the physics steps that are due (at most `MAX_STEPS_PER_TICK`);
-if it falls more than `MAX_LAG_SECONDS` (wall) behind, for instance after a
-stall, it re-synchronises and drops the backlog instead of racing to catch up.
+engine integrates the samples that are due, at most what fits in
+`TICK_BUDGET_SECONDS` of wall time (so commands never wait long behind a
+stiff stretch); if it falls more than `MAX_LAG_SECONDS` (wall) behind, for
+instance after a stall, it re-synchronises and drops the backlog instead of
+racing to catch up.
 """
 
 from __future__ import annotations
@@ -20,13 +31,30 @@ import math
 import queue
 import threading
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
 from .checks import skew_residual
+from .commands import (
+    COMMAND_TYPES,
+    STEP_SECONDS,
+    Command,
+    InvalidCommandError,
+    LoadPreset,
+    Pause,
+    Play,
+    Reset,
+    SetInputSource,
+    SetSpeed,
+    SetTau,
+    SetTauVector,
+    Step,
+    UpdateParams,
+)
+from .inputs import NumberInput, describe, tau_inputs
 from .io.presets import Preset
 from .kernels import arm, layout
 from .kernels import integrators as ki
@@ -36,93 +64,53 @@ from .recorder import COL_OUTPUTS, COL_Q, COL_QD, COL_T, COL_TAU, N_COLUMNS, Rec
 from .schedule import Schedule
 from .simulate import Trajectory, describe_status
 
+__all__ = [
+    "STEP_SECONDS",
+    "Command",
+    "Diagnostics",
+    "InvalidCommandError",
+    "LoadPreset",
+    "Pause",
+    "Play",
+    "Reset",
+    "SetInputSource",
+    "SetSpeed",
+    "SetTau",
+    "SetTauVector",
+    "SimEngine",
+    "Snapshot",
+    "Step",
+    "UpdateParams",
+    "input_source_for",
+    "warm_up",
+]
+
 log = logging.getLogger(__name__)
 
-PHYSICS_DT = 1e-3  # [s] fixed RK4 step of the live simulation (1 kHz physics)
+PHYSICS_DT = 1e-3  # [s] physics grid: the integrator's dense output is sampled every PHYSICS_DT
+LIVE_RTOL = 1e-7  # relative tolerance of the live integrator
+LIVE_ATOL = 1e-9  # absolute tolerance [m, 1/m, m/s, 1/(m s)]
 TICK_SECONDS = 1.0 / 120.0  # [s] wall-clock period of the engine loop while running
+TICK_BUDGET_SECONDS = 0.02  # [s] wall time one tick's integration may take before commands are read
 MAX_LAG_SECONDS = 0.25  # [s] wall-clock lag after which the engine re-synchronises
-MAX_STEPS_PER_TICK = 1000  # physics steps between two looks at the command queue
-RECORD_EVERY = 5  # physics steps per recorded sample (200 Hz recording)
+MAX_STEPS_PER_TICK = 1000  # physics samples per tick at most (1 s of simulated time)
+RECORD_EVERY = 5  # physics samples per recorded sample (200 Hz recording)
 RECORDER_CAPACITY = 360_000  # samples: 30 min at 200 Hz, 69 MB
 DIAGNOSTICS_SECONDS = 0.2  # [s] wall-clock period of det M, skew residual, energies
 RTF_WINDOW_SECONDS = 1.0  # [s] wall-clock window of the achieved real-time factor
-STEP_SECONDS = 0.01  # [s] simulated time advanced by one `Step` command
 MAX_EVENTS = 1000  # parameter / input-source changes kept for the CSV sidecar (newest)
-SPEED_RANGE = (0.1, 10.0)  # allowed paced speed factors; math.inf runs unpaced
-
-InputSource = Literal["sliders", "schedule"]
-
-
-class InvalidCommandError(ValueError):
-    """A command with invalid values: reported as a notice, the state is unchanged."""
+MAX_PENDING_COMMANDS = 10_000  # posted but not yet applied; more is refused (a flood from a client)
+EXPORT_CHUNK_ROWS = 20_000  # recorded rows copied under the lock at a time by `export_chunks`
 
 
-# Commands: GUI callbacks post these; only the engine thread applies them.
-@dataclass(frozen=True)
-class SetTau:
-    index: int  # 0..5
-    value: float  # [N] for 0-2, [N m^2] for 3-5
-
-
-@dataclass(frozen=True)
-class SetTauVector:
-    values: tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class UpdateParams:
-    """Change some `ArmParams` fields of the engine's current parameters."""
-
-    changes: dict
-
-
-@dataclass(frozen=True)
-class SetSpeed:
-    factor: float  # SPEED_RANGE, or math.inf for unpaced
-
-
-@dataclass(frozen=True)
-class SetInputSource:
-    source: InputSource
-
-
-@dataclass(frozen=True)
-class Play:
-    pass
-
-
-@dataclass(frozen=True)
-class Pause:
-    pass
-
-
-@dataclass(frozen=True)
-class Step:
-    seconds: float = STEP_SECONDS
-
-
-@dataclass(frozen=True)
-class Reset:
-    pass
-
-
-@dataclass(frozen=True)
-class LoadPreset:
-    preset: Preset
-
-
-Command = (
-    SetTau
-    | SetTauVector
-    | UpdateParams
-    | SetSpeed
-    | SetInputSource
-    | Play
-    | Pause
-    | Step
-    | Reset
-    | LoadPreset
-)
+def input_source_for(preset: Preset) -> str:
+    """Sliders for a preset whose inputs never change in time, its schedule otherwise."""
+    constant = all(
+        seg.kind in ("constant", "step") and seg.start == 0.0 and math.isinf(seg.end)
+        for segments in preset.schedule.channels
+        for seg in segments
+    )
+    return "sliders" if constant else "schedule"
 
 
 @dataclass(frozen=True)
@@ -145,32 +133,36 @@ class Snapshot:
     qd: np.ndarray
     tau: np.ndarray  # inputs acting now [N, N m^2]
     tau_sliders: np.ndarray  # slider values (used when input_source == "sliders")
+    tau_inputs: tuple[NumberInput, ...]  # the torque sliders' declared ranges for this preset
     params: ArmParams
     preset_name: str
-    input_source: InputSource
+    input_source: str
     running: bool
     speed: float
     realtime_factor: float  # achieved over the last RTF_WINDOW_SECONDS
     failure: str | None  # why the simulation paused itself, if it did
     failure_seq: int  # increments on every failure
-    notice: str | None  # a rejected command, shown to the users without pausing
+    notice: str | None  # a refused command, shown to the users without pausing
     notice_seq: int
+    notice_command: int  # sequence number of the command the notice is about
     applied_seq: int  # sequence number of the last applied command
+    preset_seq: int  # increments on every LoadPreset
     recorded: int
     recorder_capacity: int
     recorder_dropped: int
     resyncs: int
+    integrator_steps: int  # accepted steps since the last reset
+    rejected_steps: int
     diagnostics: Diagnostics | None = field(default=None)
 
 
-def input_source_for(preset: Preset) -> InputSource:
-    """Sliders for a preset whose inputs never change in time, its schedule otherwise."""
-    constant = all(
-        seg.kind in ("constant", "step") and seg.start == 0.0 and math.isinf(seg.end)
-        for segments in preset.schedule.channels
-        for seg in segments
-    )
-    return "sliders" if constant else "schedule"
+@dataclass(frozen=True)
+class Export:
+    """What `SimEngine.export` hands a download: the sidecar's facts and the rows to stream."""
+
+    params: ArmParams  # in effect at the first row kept
+    info: dict
+    rows: int  # rows the export will yield unless the recording is reset meanwhile
 
 
 class SimEngine:
@@ -194,16 +186,20 @@ class SimEngine:
         self._failure_seq = 0
         self._notice: str | None = None
         self._notice_seq = 0
+        self._notice_command = 0
+        self._preset_seq = 0
         self._resyncs = 0
         self._diagnostics: Diagnostics | None = None
         self._last_diagnostics = -math.inf
         self._rtf_window: deque[tuple[float, float]] = deque()
         self._wall_ref: float | None = None
         self._step_ref = 0
+        self._seconds_per_sample = 1e-5  # [s] wall time per physics sample, running average
         # Scratch for one tick of physics (engine thread only).
         self._grid = np.empty(MAX_STEPS_PER_TICK + 1)
         self._out_y = np.empty((MAX_STEPS_PER_TICK + 1, ki.N_STATE))
         self._out_tau = np.empty((MAX_STEPS_PER_TICK + 1, 6))
+        self._stats = np.zeros(3, dtype=np.int64)
         self._load(preset)
 
     # ---- public API (any thread) -------------------------------------------------
@@ -226,12 +222,27 @@ class SimEngine:
         return self._thread is not None and self._thread.is_alive()
 
     def post(self, command: Command) -> int:
-        """Queue a command for the engine thread; returns its sequence number."""
+        """Queue a command for the engine thread; returns its sequence number.
+
+        Raises InvalidCommandError for anything that is not a command, and
+        when `MAX_PENDING_COMMANDS` are already waiting.
+        """
+        if not isinstance(command, COMMAND_TYPES):
+            raise InvalidCommandError(f"not an engine command: {type(command).__name__}")
         with self._seq_lock:
+            if self._posted_seq - self._applied_seq >= MAX_PENDING_COMMANDS:
+                raise InvalidCommandError(
+                    f"the simulation is busy ({MAX_PENDING_COMMANDS} commands waiting); try again"
+                )
             self._posted_seq += 1
             seq = self._posted_seq
             self._commands.put((seq, time.monotonic(), command))
         return seq
+
+    @property
+    def posted_seq(self) -> int:
+        """Sequence number of the last posted command."""
+        return self._posted_seq
 
     def wait_applied(self, seq: int, timeout: float = 5.0) -> bool:
         """Block until the command with sequence number seq has been applied."""
@@ -246,6 +257,7 @@ class SimEngine:
                 qd=self._y[6:].copy(),
                 tau=self._current_tau(),
                 tau_sliders=self._tau_sliders.copy(),
+                tau_inputs=self._tau_inputs,
                 params=self._params,
                 preset_name=self._preset.name,
                 input_source=self._input_source,
@@ -256,13 +268,22 @@ class SimEngine:
                 failure_seq=self._failure_seq,
                 notice=self._notice,
                 notice_seq=self._notice_seq,
+                notice_command=self._notice_command,
                 applied_seq=self._applied_seq,
+                preset_seq=self._preset_seq,
                 recorded=len(self._recorder),
                 recorder_capacity=self._recorder.capacity,
                 recorder_dropped=self._recorder.dropped,
                 resyncs=self._resyncs,
+                integrator_steps=self._steps_accepted,
+                rejected_steps=self._steps_rejected,
                 diagnostics=self._diagnostics,
             )
+
+    @property
+    def preset(self) -> Preset:
+        with self._lock:
+            return self._preset
 
     def recent(self, seconds: float) -> np.ndarray:
         """Recorded rows (layout in `recorder`) of the last ``seconds`` of simulated time."""
@@ -270,22 +291,63 @@ class SimEngine:
             n = int(math.ceil(seconds / (RECORD_EVERY * PHYSICS_DT))) + 1
             return self._recorder.latest(n)
 
+    def _info(self) -> dict:
+        return {
+            "method": "adaptive",
+            "integrator": "Dormand-Prince 5(4), dense output on the physics grid",
+            "rtol": LIVE_RTOL,
+            "atol": LIVE_ATOL,
+            "dt": PHYSICS_DT,
+            "recorded_every": RECORD_EVERY,
+            "source": "octarm_app browser session",
+            "preset": self._preset.name,
+            "input_source": self._input_source,
+            "schedule": self._preset.schedule.to_dict() if self._input_source == "schedule" else None,
+            "events": list(self._events),
+            "dropped_samples": self._recorder.dropped,
+            "steps": self._steps_accepted,
+            "rejected_steps": self._steps_rejected,
+            "status": self._failure or "ok",
+            "live_inputs": describe(self._tau_inputs),
+        }
+
     def trajectory(self) -> Trajectory:
         """Everything recorded since the last reset (bounded by the recorder's capacity)."""
         with self._lock:
-            info = {
-                "method": "rk4",
-                "dt": PHYSICS_DT,
-                "recorded_every": RECORD_EVERY,
-                "source": "octarm_app browser session",
-                "preset": self._preset.name,
-                "input_source": self._input_source,
-                "schedule": self._preset.schedule.to_dict() if self._input_source == "schedule" else None,
-                "events": list(self._events),
-                "dropped_samples": self._recorder.dropped,
-                "status": self._failure or "ok",
-            }
-            return self._recorder.to_trajectory(self._params, info)
+            rows = self._recorder.latest()
+            params = self._params_at(rows[0, COL_T]) if rows.shape[0] else self._params
+            return self._recorder.to_trajectory(params, self._info(), rows)
+
+    def export(self) -> tuple[Export, object]:
+        """The recording as an `Export` and an iterator of row chunks, for downloads.
+
+        Only the bounds and the metadata are taken under the lock here; the
+        iterator copies `EXPORT_CHUNK_ROWS` rows at a time, each under the
+        lock for about a millisecond, so physics never waits for a download.
+        It yields the rows recorded up to this call; if the recording is reset
+        while it runs, it stops early (the caller sees fewer rows than
+        ``Export.rows``).
+        """
+        with self._lock:
+            first, end = self._recorder.bounds()
+            generation = self._recorder.generation
+            t_first = self._recorder.row_at(first)[COL_T] if end > first else 0.0
+            export = Export(self._params_at(t_first), self._info(), end - first)
+
+        def chunks():
+            a = first
+            while a < end:
+                with self._lock:
+                    if self._recorder.generation != generation:
+                        return
+                    oldest, _ = self._recorder.bounds()
+                    if a < oldest:  # overwritten meanwhile (a full ring): these rows are gone
+                        return
+                    block = self._recorder.rows_between(a, min(a + EXPORT_CHUNK_ROWS, end))
+                a += block.shape[0]
+                yield block
+
+        return export, chunks()
 
     # ---- engine thread ---------------------------------------------------------
 
@@ -293,8 +355,10 @@ class SimEngine:
         self._preset = preset
         self._params = preset.params
         self._pvec = preset.params.to_vector()
-        self._input_source: InputSource = input_source_for(preset)
+        self._input_source = input_source_for(preset)
         self._tau_sliders = preset.schedule(0.0)
+        self._tau_inputs = tau_inputs(preset.tau_range, self._tau_sliders)
+        self._preset_seq += 1
         self._reset_state()
 
     def _reset_state(self) -> None:
@@ -302,78 +366,109 @@ class SimEngine:
         self._step = 0
         self._failure = None
         self._events: deque[dict] = deque(maxlen=MAX_EVENTS)
+        self._param_log: deque[tuple[float, ArmParams]] = deque([(0.0, self._params)], maxlen=MAX_EVENTS)
         self._recorder.clear()
         self._wall_ref = None
         self._rtf_window.clear()
+        self._step_size = np.array([PHYSICS_DT])
+        self._steps_accepted = 0
+        self._steps_rejected = 0
         self._record(np.array([0.0]), self._y[None, :], self._current_tau()[None, :])
         self._update_diagnostics(force=True)
+
+    def _params_at(self, t: float) -> ArmParams:
+        """The parameters in effect at simulated time t (from the change log)."""
+        chosen = self._param_log[0][1]
+        for t_change, params in self._param_log:
+            if t_change <= t:
+                chosen = params
+        return chosen
 
     def _current_tau(self) -> np.ndarray:
         if self._input_source == "schedule":
             return self._preset.schedule(self._step * PHYSICS_DT)
         return self._tau_sliders.copy()
 
-    def _input_table(self) -> np.ndarray:
+    def _input_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """The schedule table the kernel evaluates, and its breakpoints."""
         if self._input_source == "schedule":
-            return self._preset.schedule.table
-        return Schedule.constant(self._tau_sliders).table
+            schedule = self._preset.schedule
+        else:
+            schedule = Schedule.constant(self._tau_sliders)
+        t_end = (self._step + MAX_STEPS_PER_TICK + 1) * PHYSICS_DT
+        return schedule.table, schedule.breakpoints(t_end)
 
-    def _event(self, what: str) -> None:
-        self._events.append({"t": self._step * PHYSICS_DT, "event": what})
+    def _event(self, what: str, **details) -> None:
+        self._events.append({"t": self._step * PHYSICS_DT, "event": what, **details})
+
+    def _check_tau(self, index: int, value: float) -> None:
+        spec = self._tau_inputs[index]
+        if not spec.min <= value <= spec.max:
+            raise InvalidCommandError(
+                f"{spec.key} = {value:g} {spec.unit} is outside this preset's slider range "
+                f"[{spec.min:g}, {spec.max:g}] {spec.unit}"
+            )
 
     def _apply(self, command: Command) -> None:
-        """Apply one command; a `InvalidCommandError` leaves the state as it was."""
-        if isinstance(command, SetTau):
-            if command.index not in range(6) or not math.isfinite(command.value):
-                raise InvalidCommandError(f"tau index must be 0..5 and its value finite, got {command}")
-            self._tau_sliders[command.index] = command.value
-        elif isinstance(command, SetTauVector):
-            values = np.asarray(command.values, dtype=float)
-            if values.shape != (6,) or not np.all(np.isfinite(values)):
-                raise InvalidCommandError(f"tau must be 6 finite numbers, got {command.values}")
-            self._tau_sliders[:] = values
-        elif isinstance(command, UpdateParams):
-            try:
-                params = self._params.replace(**command.changes)
-            except (TypeError, ValueError) as exc:  # e.g. two racing edits; the old parameters stay
-                raise InvalidCommandError(f"parameters not changed: {exc}") from None
-            self._params = params
-            self._pvec = params.to_vector()
-            self._event(f"params: {command.changes}")
-            self._update_diagnostics(force=True)
-        elif isinstance(command, SetSpeed):
-            lo, hi = SPEED_RANGE
-            if not (lo <= command.factor <= hi or command.factor == math.inf):
-                raise InvalidCommandError(
-                    f"speed factor must be in [{lo}, {hi}] (or inf), got {command.factor}"
-                )
-            self._speed = command.factor
-            self._wall_ref = None
-        elif isinstance(command, SetInputSource):
-            if command.source not in ("sliders", "schedule"):
-                raise InvalidCommandError(
-                    f"input source must be 'sliders' or 'schedule', got {command.source!r}"
-                )
-            self._input_source = command.source
-            self._event(f"input source: {command.source}")
-        elif isinstance(command, Play):
-            if self._failure is None:
+        """Apply one command; an `InvalidCommandError` leaves the state as it was."""
+        match command:
+            case SetTau(index=index, value=value):
+                self._check_tau(index, value)
+                self._tau_sliders[index] = value
+            case SetTauVector(values=values):
+                for i, v in enumerate(values):
+                    self._check_tau(i, v)
+                self._tau_sliders[:] = values
+            case UpdateParams(changes=changes):
+                try:
+                    params = self._params.replace(**changes)
+                except (TypeError, ValueError) as exc:  # e.g. section masses that no longer sum up
+                    raise InvalidCommandError(f"parameters not changed: {exc}") from None
+                self._params = params
+                self._pvec = params.to_vector()
+                self._param_log.append((self._step * PHYSICS_DT, params))
+                self._event("params", changes=_plain(changes))
+                self._update_diagnostics(force=True)
+            case SetSpeed(factor=factor):
+                self._speed = factor
+                self._wall_ref = None
+            case SetInputSource(source=source):
+                self._input_source = source
+                self._event("input source", source=source)
+            case Play():
+                if self._failure is not None:
+                    raise InvalidCommandError(
+                        f"the simulation stopped ({self._failure}); press Reset to start again"
+                    )
                 self._running = True
                 self._wall_ref = None
-        elif isinstance(command, Pause):
-            self._running = False
-        elif isinstance(command, Step):
-            if self._failure is None:
+            case Pause():
                 self._running = False
-                self._integrate(max(1, round(command.seconds / PHYSICS_DT)))
-        elif isinstance(command, Reset):
-            self._running = False
-            self._reset_state()
-        elif isinstance(command, LoadPreset):
-            self._running = False
-            self._load(command.preset)
-        else:
-            raise TypeError(f"unknown command {command!r}")
+            case Step(seconds=seconds):
+                if self._failure is not None:
+                    raise InvalidCommandError(
+                        f"the simulation stopped ({self._failure}); press Reset to start again"
+                    )
+                self._running = False
+                remaining = max(1, round(seconds / PHYSICS_DT))
+                while remaining > 0 and self._failure is None:
+                    n = min(remaining, MAX_STEPS_PER_TICK)
+                    self._integrate(n)
+                    remaining -= n
+            case Reset():
+                self._running = False
+                self._reset_state()
+            case LoadPreset(preset=preset):
+                self._running = False
+                self._load(preset)
+            case _:
+                raise InvalidCommandError(f"unknown command {command!r}")
+
+    def _notify(self, message: str, seq: int) -> None:
+        with self._lock:
+            self._notice = message
+            self._notice_seq += 1
+            self._notice_command = seq
 
     def _drain(self, timeout: float) -> None:
         """Apply queued commands, waiting up to ``timeout`` for the first one."""
@@ -387,12 +482,10 @@ class SimEngine:
                 with self._lock:
                     self._apply(command)
             except InvalidCommandError as exc:
-                with self._lock:
-                    self._notice = str(exc)
-                    self._notice_seq += 1
-            except Exception as exc:
+                self._notify(str(exc), seq)
+            except Exception as exc:  # a bug: say so, keep the simulation and the thread
                 log.exception("engine command %r failed", command)
-                self._fail(f"internal error while applying {type(command).__name__}: {exc}")
+                self._notify(f"internal error while applying {type(command).__name__}: {exc}", seq)
             finally:
                 with self._applied:
                     self._applied_seq = seq
@@ -406,15 +499,19 @@ class SimEngine:
     def _run(self) -> None:
         while not self._stop.is_set():
             tick_start = time.monotonic()
+            behind = False
             try:
                 if self._running:
-                    self._integrate(self._due_steps(tick_start))
+                    due = self._due_steps(tick_start)
+                    budget = max(1, int(TICK_BUDGET_SECONDS / self._seconds_per_sample))
+                    behind = due > budget
+                    self._integrate(min(due, budget))
                 self._update_diagnostics()
             except Exception as exc:  # keep the thread (and the server) alive
                 log.exception("engine step failed")
                 self._fail(f"internal error in the simulation: {exc}")
             unpaced = self._running and math.isinf(self._speed)
-            wait = 0.0 if unpaced else TICK_SECONDS - (time.monotonic() - tick_start)
+            wait = 0.0 if unpaced or behind else TICK_SECONDS - (time.monotonic() - tick_start)
             if not self._running:
                 wait = DIAGNOSTICS_SECONDS
             self._drain(max(wait, 0.0))
@@ -427,7 +524,8 @@ class SimEngine:
             self._step_ref = self._step
         target = self._step_ref + self._speed * (now - self._wall_ref) / PHYSICS_DT
         if target - self._step > self._speed * MAX_LAG_SECONDS / PHYSICS_DT:
-            # A stall (GC, a slow client, a busy machine): drop the backlog.
+            # A stall (GC, a slow client, a busy machine) or a stretch too stiff to keep up:
+            # drop the backlog.
             with self._lock:
                 self._resyncs += 1
             self._wall_ref = now
@@ -436,7 +534,7 @@ class SimEngine:
         return min(int(target - self._step), MAX_STEPS_PER_TICK)
 
     def _integrate(self, n: int) -> None:
-        """Advance n physics steps, record, and pause with a message on failure."""
+        """Advance n physics samples, record, and pause with a message on failure."""
         if n <= 0:
             return
         n = min(n, MAX_STEPS_PER_TICK)
@@ -444,10 +542,20 @@ class SimEngine:
         grid[:] = (self._step + np.arange(n + 1)) * PHYSICS_DT
         out_y = self._out_y[: n + 1]
         out_tau = self._out_tau[: n + 1]
-        written, status = ki.rk4_integrate(self._y, grid, self._pvec, self._input_table(), out_y, out_tau)
+        table, breaks = self._input_table()
+        h_min = 1e-14 * max(1.0, grid[-1])
+        started = time.perf_counter()
+        written, status = ki.dp54_advance(
+            self._y, grid, breaks, self._pvec, table, LIVE_RTOL, LIVE_ATOL,
+            self._step_size, h_min, ki_max_steps(n), out_y, out_tau, self._stats,
+        )  # fmt: skip
+        elapsed = time.perf_counter() - started
+        self._seconds_per_sample = 0.8 * self._seconds_per_sample + 0.2 * elapsed / max(written - 1, 1)
         first = self._step
         keep = [j for j in range(1, written) if (first + j) % RECORD_EVERY == 0]
         with self._lock:
+            self._steps_accepted += int(self._stats[0])
+            self._steps_rejected += int(self._stats[1])
             self._step = first + written - 1
             self._y = out_y[written - 1].copy()
             if keep:
@@ -494,39 +602,61 @@ class SimEngine:
         self._last_diagnostics = now
         q, qd = self._y[:6], self._y[6:]
         try:
-            kinetic, potential = arm.energy_kernel(q, qd, self._pvec)
-            diag = Diagnostics(
-                det_mass_matrix=float(np.linalg.det(mass_matrix(q, self._params))),
-                skew_residual=skew_residual(q, qd, self._params),
-                kinetic_energy=float(kinetic),
-                potential_energy=float(potential),
-                tip=tuple(float(x) for x in arm.tip_pose_kernel(q)),
-            )
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore")
+                kinetic, potential = arm.energy_kernel(q, qd, self._pvec)
+                diag = Diagnostics(
+                    det_mass_matrix=float(np.linalg.det(mass_matrix(q, self._params))),
+                    skew_residual=skew_residual(q, qd, self._params),
+                    kinetic_energy=float(kinetic),
+                    potential_energy=float(potential),
+                    tip=tuple(float(x) for x in arm.tip_pose_kernel(q)),
+                )
         except ValueError:  # a state at the edge of the domain: keep the last values
+            return
+        values = (diag.det_mass_matrix, diag.skew_residual, diag.kinetic_energy, diag.potential_energy)
+        if not all(math.isfinite(v) for v in values + diag.tip):
             return
         with self._lock:
             self._diagnostics = diag
 
 
-def warm_up() -> None:
-    """Compile (or load from Numba's cache) every kernel the live app calls."""
+def ki_max_steps(samples: int) -> int:
+    """Step budget of one tick: generous (a stiff corner needs ~50 steps per 1 ms sample)."""
+    return 1000 + 1000 * samples
+
+
+def _plain(changes) -> dict:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in dict(changes).items()}
+
+
+def warm_up(progress=None) -> None:
+    """Compile (or load from Numba's cache) what the engine and the app call.
+
+    Runs one short tick of a real engine (schedule and slider inputs, a
+    parameter change, the diagnostics) and draws one backbone, so the list of
+    kernels cannot drift from what the live app uses. ``progress(fraction,
+    what)`` is called between the stages.
+    """
     from .model import backbone, section_samples
 
-    params = ArmParams()
-    q = np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0])
-    grid = np.arange(3) * PHYSICS_DT
-    out_y = np.empty((3, ki.N_STATE))
-    out_tau = np.empty((3, 6))
-    ki.rk4_integrate(np.r_[q, np.zeros(6)], grid, params.to_vector(), Schedule().table, out_y, out_tau)
-    ki.rk4_integrate(
-        np.r_[q, np.zeros(6)], grid, params.to_vector(), Schedule.constant([1.0] * 6).table, out_y, out_tau
-    )
-    outputs = np.empty((3, 5))
-    arm.trajectory_outputs_kernel(
-        np.ascontiguousarray(out_y[:, :6]), np.ascontiguousarray(out_y[:, 6:]), params.to_vector(), outputs
-    )
-    arm.energy_kernel(q, np.ones(6), params.to_vector())
-    arm.tip_pose_kernel(q)
-    skew_residual(q, np.ones(6), params)
+    def say(fraction: float, what: str) -> None:
+        if progress is not None:
+            progress(fraction, what)
+
+    say(0.0, "integrator")
+    preset = Preset(
+        name="warm-up", description="", params=ArmParams(), q0=np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]),
+        qd0=np.zeros(6), t_end=0.01, dt=0.001, method="adaptive",
+        schedule=Schedule.constant([0.0, 0.0, 1e-3, 0.0, 0.0, 0.0]), tau_range=(1.0,) * 6, source="warm-up",
+    )  # fmt: skip
+    engine = SimEngine(preset, recorder_capacity=16)
+    say(0.5, "engine tick")
+    engine._apply(Step(2 * PHYSICS_DT))
+    engine._apply(SetInputSource("schedule"))
+    engine._apply(Step(2 * PHYSICS_DT))
+    say(0.8, "drawing")
+    q = engine.snapshot().q
     backbone(q, 8)
     section_samples(q, 4)
+    say(1.0, "ready")

@@ -30,7 +30,9 @@ class Recorder:
         self._rows = np.empty((capacity, N_COLUMNS))
         self._next = 0  # index the next row is written to
         self._count = 0
+        self._total = 0  # rows appended since the last clear (absolute index of the next row)
         self.dropped = 0
+        self.generation = 0  # increments on every clear
 
     @property
     def capacity(self) -> int:
@@ -50,10 +52,13 @@ class Recorder:
     def clear(self) -> None:
         self._next = 0
         self._count = 0
+        self._total = 0
         self.dropped = 0
+        self.generation += 1
 
     def append(self, rows: np.ndarray) -> None:
         """Append rows (k, N_COLUMNS) in time order."""
+        self._total += rows.shape[0]
         overflow = max(0, self._count + rows.shape[0] - self.capacity)
         rows = rows[-self.capacity :]
         k = rows.shape[0]
@@ -64,14 +69,33 @@ class Recorder:
         self._count = min(self.capacity, self._count + k)
         self._next = (self._next + k) % self.capacity
 
+    def bounds(self) -> tuple[int, int]:
+        """Absolute indices [first, end) of the rows held (counted since the last clear)."""
+        return self._total - self._count, self._total
+
+    def rows_between(self, a: int, b: int) -> np.ndarray:
+        """A copy of the rows with absolute indices [a, b), which must be held (see `bounds`)."""
+        first, end = self.bounds()
+        if not first <= a <= b <= end:
+            raise IndexError(f"rows [{a}, {b}) are not held (held: [{first}, {end}))")
+        idx = (self._next - (end - a) + np.arange(b - a)) % self.capacity
+        return self._rows[idx]
+
+    def row_at(self, i: int) -> np.ndarray:
+        """A copy of the row with absolute index i."""
+        return self.rows_between(i, i + 1)[0]
+
     def latest(self, n: int | None = None) -> np.ndarray:
         """A chronological copy of the last n rows (all rows if n is None)."""
         n = self._count if n is None else min(n, self._count)
         idx = (self._next - n + np.arange(n)) % self.capacity
         return self._rows[idx]
 
-    def to_trajectory(self, params: ArmParams, info: dict | None = None) -> Trajectory:
-        rows = self.latest()
+    def to_trajectory(
+        self, params: ArmParams, info: dict | None = None, rows: np.ndarray | None = None
+    ) -> Trajectory:
+        """The held rows (or ``rows``, in this layout) as a `Trajectory`."""
+        rows = self.latest() if rows is None else rows
         return Trajectory(
             t=rows[:, COL_T].copy(),
             q=np.ascontiguousarray(rows[:, COL_Q]),

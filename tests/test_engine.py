@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 import threading
 import time
 
@@ -76,7 +78,7 @@ def test_commands_from_many_threads_apply_in_posting_order(engine):
     def worker(k: int) -> None:
         rng = np.random.default_rng(k)
         for _ in range(per_thread):
-            values = tuple(float(v) for v in rng.uniform(-0.5, 0.5, 6))
+            values = tuple(float(v) for v in rng.uniform(-0.25, 0.25, 6))  # inside every slider range
             seq = engine.post(eng.SetTauVector(values))
             with lock:
                 if seq > last_posted.get(0, (0, ()))[0]:
@@ -125,6 +127,8 @@ def test_pacing_follows_wall_clock(engine, speed):
 
 def test_blow_up_pauses_and_keeps_the_trajectory(engine, preset):
     """A force that collapses section 1 pauses the engine with a message; all valid samples stay."""
+    wide = dataclasses.replace(preset, tau_range=(80.0,) * 3 + preset.tau_range[3:])
+    post_and_wait(engine, eng.LoadPreset(wide))
     post_and_wait(engine, eng.SetSpeed(math.inf))
     post_and_wait(engine, eng.SetTau(0, -60.0))  # K d = 100 N/m x 0.3 m: this collapses d1
     post_and_wait(engine, eng.Play())
@@ -203,70 +207,119 @@ def test_memory_cap_holds(preset):
         e.stop()
 
 
-def test_recording_matches_an_offline_simulation(preset):
-    """The engine's samples equal `simulate` (RK4, same dt, same inputs) at the recorded times."""
+def test_recording_matches_a_reference_and_beats_fixed_step_rk4(preset):
+    """The engine's samples match DOP853 at tight tolerances, closer than a 1 ms RK4 run does.
+
+    The live engine integrates tick by tick (here: 50 Steps of 10 ms), so it
+    is judged against an independent reference, and against the fixed-step
+    RK4 it replaced: at the default preset it must be at least as accurate.
+    """
     from octarm_app import Schedule, simulate
 
+    tau = (0.0, 0.0, 4.0, 1.0, -0.5, 0.1)
+    n_steps = 50
     e = eng.SimEngine(preset)
     e.start()
     try:
-        tau = (0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
         post_and_wait(e, eng.SetTauVector(tau))
-        for _ in range(20):
+        for _ in range(n_steps):
             post_and_wait(e, eng.Step())
     finally:
         e.stop()
     traj = e.trajectory()
-    assert traj.t[-1] == pytest.approx(20 * eng.STEP_SECONDS)
-    ref = simulate(
-        preset.params,
-        preset.q0,
-        preset.qd0,
-        Schedule.constant(tau),
-        t_end=20 * eng.STEP_SECONDS,
-        dt=eng.PHYSICS_DT,
-    )
+    t_end = n_steps * eng.STEP_SECONDS
+    assert traj.t[-1] == pytest.approx(t_end)
+    run = {"t_end": t_end, "dt": eng.PHYSICS_DT}
+    args = (preset.params, preset.q0, preset.qd0, Schedule.constant(tau))
+    ref = simulate(*args, **run, method="scipy", rtol=1e-12, atol=1e-14)
+    rk4 = simulate(*args, **run, method="rk4")
     idx = np.round(traj.t / eng.PHYSICS_DT).astype(int)
-    np.testing.assert_allclose(traj.q[1:], ref.q[idx[1:]], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(traj.kinetic_energy, ref.kinetic_energy[idx], rtol=1e-9, atol=1e-15)
+    err_engine = np.max(np.abs(traj.q - ref.q[idx]))
+    err_rk4 = np.max(np.abs(rk4.q[idx] - ref.q[idx]))
+    assert err_rk4 > 0
+    assert err_engine <= err_rk4, f"engine error {err_engine:.2e} > RK4 error {err_rk4:.2e}"
+    np.testing.assert_allclose(traj.kinetic_energy, ref.kinetic_energy[idx], rtol=1e-5, atol=1e-12)
 
 
 def test_param_update_applies_and_bad_update_is_a_notice(engine):
     """UpdateParams changes the engine's parameters; an invalid one leaves them and raises a notice."""
     post_and_wait(engine, eng.UpdateParams({"radius": 0.05}))
     assert engine.snapshot().params.radius == 0.05
-    before = engine.snapshot()
-    post_and_wait(engine, eng.UpdateParams({"mass": -1.0}))
-    snap = engine.snapshot()
-    assert snap.params == before.params
-    assert snap.notice_seq == before.notice_seq + 1 and "mass" in snap.notice
-    assert snap.failure is None
+    with pytest.raises(eng.InvalidCommandError, match="mass"):
+        eng.UpdateParams({"mass": -1.0})
+
+
+@pytest.mark.parametrize(
+    ("build", "field"),
+    [
+        (lambda: eng.SetTau(2, math.nan), "tau3"),
+        (lambda: eng.SetTau(2, 1e308), "tau3"),
+        (lambda: eng.SetTau(7, 1.0), "index"),
+        (lambda: eng.SetTau(2.0, 1.0), "index"),
+        (lambda: eng.SetTau(True, 1.0), "index"),
+        (lambda: eng.SetTau(2, "1.0"), "tau3"),
+        (lambda: eng.SetTauVector((1.0, 2.0)), "6 numbers"),
+        (lambda: eng.SetTauVector((math.inf,) * 6), "tau1"),
+        (lambda: eng.SetTauVector(None), "6 numbers"),
+        (lambda: eng.SetSpeed(0.0), "speed"),
+        (lambda: eng.SetSpeed(-0.0), "speed"),
+        (lambda: eng.SetSpeed(-1.0), "speed"),
+        (lambda: eng.SetSpeed(math.nan), "speed"),
+        (lambda: eng.SetSpeed("x"), "speed"),
+        (lambda: eng.SetInputSource("file:///etc/passwd"), "input_source"),
+        (lambda: eng.SetInputSource("evil\x00"), "input_source"),
+        (lambda: eng.UpdateParams({"no_such_field": 1.0}), "no_such_field"),
+        (lambda: eng.UpdateParams({"mass": 1e308}), "mass"),
+        (lambda: eng.UpdateParams({"mass": math.nan}), "mass"),
+        (lambda: eng.UpdateParams({"gravity": (1e308, 1e308)}), "gravity[0]"),
+        (lambda: eng.UpdateParams({"stiffness": (1.0,) * 5}), "stiffness"),
+        (lambda: eng.UpdateParams({"mass_distribution": "evil"}), "mass_distribution"),
+        (lambda: eng.UpdateParams({}), "non-empty"),
+        (lambda: eng.Step(seconds=math.nan), "step"),
+        (lambda: eng.Step(seconds=-1.0), "step"),
+        (lambda: eng.LoadPreset("octarm_interactive"), "Preset"),
+    ],
+)
+def test_invalid_commands_are_refused_when_built(build, field):
+    """A command with a wrong type, a non-finite or out-of-range value or an unknown option never exists."""
+    with pytest.raises(eng.InvalidCommandError, match=re.escape(field)):
+        build()
+
+
+def test_post_refuses_what_is_not_a_command(engine):
+    with pytest.raises(eng.InvalidCommandError, match="not an engine command"):
+        engine.post(("SetTau", 2, 1.0))
 
 
 @pytest.mark.parametrize(
     "command",
     [
-        eng.SetTau(2, math.nan),
-        eng.SetTau(7, 1.0),
-        eng.SetTauVector((1.0, 2.0)),
-        eng.SetTauVector((math.inf,) * 6),
-        eng.SetSpeed(0.0),
-        eng.SetSpeed(-1.0),
-        eng.SetSpeed(math.nan),
-        eng.SetInputSource("file:///etc/passwd"),
-        eng.UpdateParams({"no_such_field": 1.0}),
+        eng.SetTau(2, 9.0),  # the default preset's tau_3 slider spans -8 .. 8 N
+        eng.SetTauVector((0.0, 0.0, 0.0, 0.0, 0.0, -1.0)),  # tau_6 spans -0.3 .. 0.3 N m^2
+        eng.UpdateParams({"mass_distribution": "per_section", "section_masses": (0.5, 0.5, 0.4)}),  # sum != 1.5
     ],
 )
-def test_invalid_commands_are_rejected_with_a_notice(engine, command):
-    """Bad values from a client change nothing, pause nothing, and are reported as a notice."""
+def test_commands_the_engine_cannot_apply_are_a_notice(engine, command):
+    """Valid commands the current state cannot take change nothing, pause nothing, and give a notice."""
+    post_and_wait(engine, eng.Play())
     before = engine.snapshot()
-    post_and_wait(engine, command)
+    seq = engine.post(command)
+    assert engine.wait_applied(seq)
     snap = engine.snapshot()
-    assert snap.notice_seq == before.notice_seq + 1 and snap.notice
+    assert snap.notice_seq == before.notice_seq + 1 and snap.notice and snap.notice_command == seq
     np.testing.assert_array_equal(snap.tau_sliders, before.tau_sliders)
     assert snap.speed == before.speed and snap.input_source == before.input_source
     assert snap.params == before.params
-    assert snap.failure is None and engine.alive
+    assert snap.failure is None and snap.running and engine.alive
+
+
+def test_play_after_a_failure_says_to_reset(engine):
+    engine._fail("section length d1 reached the minimum length")
+    before = engine.snapshot()
+    post_and_wait(engine, eng.Play())
+    snap = engine.snapshot()
+    assert not snap.running
+    assert snap.notice_seq == before.notice_seq + 1 and "Reset" in snap.notice
 
 
 def test_load_preset_switches_scenario_and_input_source(engine):

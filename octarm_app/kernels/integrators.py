@@ -168,6 +168,17 @@ MAX_FACTOR = 5.0
 def dp54_integrate(
     y0, t_out, breaks, pvec, table, rtol, atol, h_init, h_min, max_steps, out_y, out_tau, stats
 ):
+    """Adaptive Dormand-Prince 5(4) with error control, sampled at times t_out (see `dp54_advance`)."""
+    step_io = np.array([h_init])
+    return dp54_advance(
+        y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y, out_tau, stats
+    )
+
+
+@njit(cache=True, nogil=True)
+def dp54_advance(
+    y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y, out_tau, stats
+):
     """Adaptive Dormand-Prince 5(4) with error control, sampled at times t_out.
 
     The step size follows the error estimate alone: samples come from the
@@ -176,6 +187,9 @@ def dp54_integrate(
     discontinuities, sorted) and at t_out[-1]; the FSAL stage is re-evaluated
     after a break. The error norm is the RMS of err / (atol + rtol |y|).
     stats receives [accepted steps, rejected steps, right-hand-side calls].
+    step_io[0] is the first step size to try [s], and receives the step the
+    controller proposes next, so that consecutive calls over adjacent pieces
+    of a run (the live engine's ticks) continue with the step it had found.
     Returns (samples written, status).
     """
     M = np.empty((N_DOF, N_DOF))
@@ -203,7 +217,7 @@ def dp54_integrate(
     if not _rhs(t, y, pvec, table, False, tau, k[0], M, h, G, rhs):
         return 1, STATUS_NOT_SPD
     n_f += 1
-    step = h_init
+    step = step_io[0]
     i_break = 0
     while i_break < breaks.shape[0] and breaks[i_break] <= t:
         i_break += 1
@@ -283,6 +297,7 @@ def dp54_integrate(
         # A step shortened to land on a break says nothing about the next one.
         step = max(step, step_now * factor) if hit else step_now * factor
     stats[0], stats[1], stats[2] = n_acc, n_rej, n_f
+    step_io[0] = step
     if i_out < n_out:
         return i_out, STATUS_STEP_COLLAPSE
     return n_out, STATUS_OK

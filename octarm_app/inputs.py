@@ -1,0 +1,239 @@
+"""The live inputs, declared once: what a user may set in the browser app and its allowed values.
+
+Each `NumberInput` / `ChoiceInput` names one setting (its key, label with
+unit, range or options, slider step and default). That one declaration
+drives the GUI widgets (`octarm_app.app.controls`), the checks of the
+engine's commands (`octarm_app.engine`), the check that a preset can be
+loaded into the app (`check_preset_fits`) and the table of inputs written
+into the CSV sidecar of a browser session (`describe`).
+
+The ranges are the box the live app guarantees to simulate: the engine's
+error-controlled integrator runs every corner of it without a numerical
+failure (tests/test_engine_box.py); the only stops left are physical ones
+(a section reaching its minimum length). The box is wide on purpose (down to
+a 50 g arm with no cross-section), so its stiffest corners cost more CPU per
+simulated second than the defaults (benchmarks/README.md, "browser app").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from .schedule import CHANNEL_UNITS
+
+__all__ = [
+    "DAMPING",
+    "GRAVITY",
+    "InvalidCommandError",
+    "INPUT_SOURCE",
+    "MASS",
+    "MASS_DISTRIBUTION",
+    "PARAM_INPUTS",
+    "RADIUS",
+    "SPEED",
+    "STIFFNESS",
+    "TAU_LIMIT",
+    "VECTOR_INPUTS",
+    "VectorInput",
+    "ChoiceInput",
+    "NumberInput",
+    "check_params",
+    "check_preset_fits",
+    "describe",
+    "tau_inputs",
+]
+
+SLIDER_STEPS = 200  # steps across a torque slider's range
+TAU_LIMIT = 1e6  # [N or N m^2] largest torque magnitude any command may carry (presets' MAX_MAGNITUDE)
+
+
+class InvalidCommandError(ValueError):
+    """A setting or command with invalid values; the message names the field and what is allowed."""
+
+
+@dataclass(frozen=True)
+class NumberInput:
+    """A number the user may set: ``min <= value <= max`` [unit], shown with ``step``."""
+
+    key: str  # the field it sets, e.g. "mass", "stiffness[3]"
+    label: str  # GUI label, with the unit
+    unit: str
+    min: float
+    max: float
+    step: float
+    default: float
+
+    def check(self, value: object) -> float:
+        """``value`` as a float, or `InvalidCommandError` naming the field and the range."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InvalidCommandError(f"{self.key} must be a number, got {value!r}")
+        x = float(value)
+        if not (math.isfinite(x) and self.min <= x <= self.max):
+            raise InvalidCommandError(
+                f"{self.key} must be a finite number in [{self.min:g}, {self.max:g}] {self.unit}, got {x!r}"
+            )
+        return x + 0.0  # -0.0 -> 0.0: one value per setting
+
+    def describe(self) -> dict:
+        return {
+            "key": self.key,
+            "label": self.label,
+            "unit": self.unit,
+            "min": self.min,
+            "max": self.max,
+            "step": self.step,
+            "default": self.default,
+        }
+
+
+@dataclass(frozen=True)
+class ChoiceInput:
+    """One of a fixed set of strings."""
+
+    key: str
+    label: str
+    options: tuple[str, ...]
+    default: str
+
+    def check(self, value: object) -> str:
+        if not isinstance(value, str) or value not in self.options:
+            allowed = ", ".join(repr(o) for o in self.options)
+            shown = value if not isinstance(value, str) or len(value) <= 60 else value[:60] + "..."
+            raise InvalidCommandError(f"{self.key} must be one of {allowed}, got {shown!r}")
+        return value
+
+    def describe(self) -> dict:
+        return {"key": self.key, "label": self.label, "options": list(self.options), "default": self.default}
+
+
+@dataclass(frozen=True)
+class VectorInput:
+    """Consecutive entries of a vector field shown as one widget (e.g. stiffness d1-d3)."""
+
+    key: str  # the ArmParams field
+    label: str  # GUI label, with the unit
+    start: int  # index in the field of the first entry
+    entries: tuple[NumberInput, ...]
+
+
+def _vector(
+    key: str, label: str, start: int, names: Sequence[str], unit: str, lo: float, hi: float
+) -> VectorInput:
+    entries = tuple(
+        NumberInput(f"{key}[{start + i}]", f"{key} {n} [{unit}]", unit, lo, hi, 1e-4, 0.0)
+        for i, n in enumerate(names)
+    )
+    return VectorInput(key, label, start, entries)
+
+
+SPEED = NumberInput("speed", "speed factor [x real time]", "x", 0.1, 10.0, 0.1, 1.0)
+INPUT_SOURCE = ChoiceInput("input_source", "input source", ("sliders", "schedule"), "sliders")
+MASS = NumberInput("mass", "mass [kg]", "kg", 0.05, 10.0, 0.05, 1.0)
+RADIUS = NumberInput("radius", "radius [m]", "m", 0.0, 0.1, 0.001, 0.03)
+MASS_DISTRIBUTION = ChoiceInput(
+    "mass_distribution", "mass distribution", ("uniform", "per_section"), "uniform"
+)
+VECTOR_INPUTS = (
+    _vector("stiffness", "stiffness d1-d3 [N/m]", 0, ("d1", "d2", "d3"), "N/m", 0.0, 1000.0),
+    _vector("stiffness", "stiffness k1-k3 [N m^3]", 3, ("k1", "k2", "k3"), "N m^3", 0.0, 10.0),
+    _vector("damping", "damping d1-d3 [N s/m]", 0, ("d1", "d2", "d3"), "N s/m", 0.0, 100.0),
+    _vector("damping", "damping k1-k3 [N m^3 s]", 3, ("k1", "k2", "k3"), "N m^3 s", 0.0, 1.0),
+    _vector("gravity", "gravity g_x, g_z [m/s^2]", 0, ("g_x", "g_z"), "m/s^2", -20.0, 20.0),
+)
+STIFFNESS = VECTOR_INPUTS[0].entries + VECTOR_INPUTS[1].entries
+DAMPING = VECTOR_INPUTS[2].entries + VECTOR_INPUTS[3].entries
+GRAVITY = VECTOR_INPUTS[4].entries
+
+# The ArmParams fields the live app lets a user change, with the inputs that bound them.
+PARAM_INPUTS: dict[str, NumberInput | ChoiceInput | tuple[NumberInput, ...]] = {
+    "mass": MASS,
+    "radius": RADIUS,
+    "mass_distribution": MASS_DISTRIBUTION,
+    "stiffness": STIFFNESS,
+    "damping": DAMPING,
+    "gravity": GRAVITY,
+}
+
+
+def _nice_step(span: float) -> float:
+    """A round step close to span / SLIDER_STEPS (1, 2 or 5 times a power of ten)."""
+    raw = span / SLIDER_STEPS
+    exp = math.floor(math.log10(raw))
+    for m in (1.0, 2.0, 5.0):
+        if m * 10.0**exp >= raw * (1 - 1e-12):
+            return m * 10.0**exp
+    return 10.0 ** (exp + 1)
+
+
+def tau_inputs(tau_range: Sequence[float], tau0: Sequence[float]) -> tuple[NumberInput, ...]:
+    """The six torque sliders of a preset: symmetric ranges covering ``tau_range`` and ``tau0``.
+
+    Each half-range is rounded up to a whole number of round steps, so the
+    slider's ends are exact multiples of its step.
+    """
+    specs = []
+    for i, (half, value) in enumerate(zip(tau_range, tau0)):
+        half = max(float(half), abs(float(value)), 1e-12)
+        step = _nice_step(2.0 * half)
+        half = min(step * math.ceil(half / step - 1e-9), TAU_LIMIT)
+        unit = CHANNEL_UNITS[i]
+        specs.append(
+            NumberInput(f"tau{i + 1}", f"tau_{i + 1} [{unit}]", unit, -half, half, step, float(value))
+        )
+    return tuple(specs)
+
+
+def check_params(changes: dict) -> dict:
+    """The ArmParams changes a live command may carry, each checked against its declared input."""
+    checked: dict = {}
+    for key, value in changes.items():
+        spec = PARAM_INPUTS.get(key)
+        if key == "section_masses":  # follows a mass change in "per_section"; ArmParams checks the sum
+            if value is None:
+                checked[key] = None
+                continue
+            if not isinstance(value, (tuple, list)) or len(value) != 3:
+                raise InvalidCommandError(f"section_masses must be 3 numbers [kg], got {value!r}")
+            checked[key] = tuple(_positive(v) for v in value)
+            continue
+        if spec is None:
+            allowed = ", ".join([*PARAM_INPUTS, "section_masses"])
+            raise InvalidCommandError(f"{key!r} is not a live parameter (allowed: {allowed})")
+        if isinstance(spec, tuple):
+            if not isinstance(value, (tuple, list)) or len(value) != len(spec):
+                raise InvalidCommandError(f"{key} must be {len(spec)} numbers, got {value!r}")
+            checked[key] = tuple(s.check(v) for s, v in zip(spec, value))
+        else:
+            checked[key] = spec.check(value)
+    return checked
+
+
+def _positive(value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < math.inf):
+        raise InvalidCommandError(f"section_masses must each be a finite number > 0 kg, got {value!r}")
+    return float(value)
+
+
+def check_preset_fits(preset) -> None:
+    """Refuse a preset whose parameters the app's widgets cannot show (names file and key)."""
+    p = preset.params
+    for key, spec in PARAM_INPUTS.items():
+        value = getattr(p, key)
+        try:
+            if isinstance(spec, tuple):
+                for s, v in zip(spec, value):
+                    s.check(v)
+            else:
+                spec.check(value)
+        except InvalidCommandError as exc:
+            raise InvalidCommandError(
+                f"{preset.source}: params.{key}: outside what the browser app offers: {exc}"
+            ) from None
+
+
+def describe(tau: Sequence[NumberInput]) -> list[dict]:
+    """The table of live inputs (for the CSV sidecar of a browser session)."""
+    specs: list = [SPEED, INPUT_SOURCE, *tau, MASS, RADIUS, MASS_DISTRIBUTION, *STIFFNESS, *DAMPING, *GRAVITY]
+    return [s.describe() for s in specs]
