@@ -7,6 +7,7 @@ Needs Debian's ``chromium`` and the ``playwright`` package (never
 
 from __future__ import annotations
 
+import gzip
 import shutil
 import time
 
@@ -112,9 +113,10 @@ def test_tau3_slider_moves_the_arm_and_csv_downloads(page, tmp_path):
 
     with page.expect_download(timeout=30_000) as info:
         page.get_by_role("button", name="Download CSV").click()
-    path = tmp_path / "download.csv"
+    assert info.value.suggested_filename.endswith(".csv.gz")
+    path = tmp_path / "download.csv.gz"
     info.value.save_as(path)
-    header = path.read_text().splitlines()[0].split(",")
+    header = gzip.decompress(path.read_bytes()).decode().splitlines()[0].split(",")
     assert tuple(header) == COLUMNS
     data = read_trajectory_csv(path)
     assert data["t"].shape[0] > 10

@@ -1,220 +1,331 @@
-"""The GUI panel: folders of sliders and buttons whose callbacks only post engine commands.
+"""The GUI panel: widgets built from the declared inputs, callbacks that only post engine commands.
 
-viser runs these callbacks on a thread pool, possibly concurrently, so they
-never touch the simulation state: each one turns a widget value into a
-command (`engine.SetTau`, `engine.UpdateParams`, ...) and posts it. Writing a
-widget's ``.value`` from Python runs its callbacks in the writing thread, so
-`ControlPanel.sync_to` sets ``_syncing`` to keep preset loads from echoing
-back as commands.
+Every widget comes from a declaration in `octarm_app.inputs` (label with
+unit, range or options, step) and is bound to the engine value it shows. A
+callback turns a browser's edit into a command (which checks itself) and
+posts it; a refused edit is reported to the browser that made it.
+
+The engine is the truth: `ControlPanel.reconcile` runs in the publisher loop
+and, once an edit has been applied and no browser has touched the widget for
+`QUIET_SECONDS`, sends the engine's value to every browser. viser broadcasts
+a browser's change to the other browsers but never echoes it to the sender,
+so after racing edits browsers would otherwise disagree with each other and
+with the engine.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
-import numpy as np
 import viser
+from viser import _messages
 
 from .. import engine as eng
-from ..io.presets import Preset, list_presets, load_preset
-from ..io.trajectory_csv import csv_bytes
-from ..schedule import CHANNEL_UNITS
+from ..inputs import (
+    INPUT_SOURCE,
+    MASS,
+    MASS_DISTRIBUTION,
+    RADIUS,
+    SPEED,
+    VECTOR_INPUTS,
+    InvalidCommandError,
+    NumberInput,
+)
+from ..io.downloads import csv_gz_bytes, run_zip_bytes
+from ..io.presets import Preset
+from . import firewall
 
-TAU_LABELS = tuple(f"tau_{i + 1} [{unit}]" for i, unit in enumerate(CHANNEL_UNITS))
-SLIDER_STEPS = 200  # steps across a torque slider's range
-MASS_RANGE = (0.05, 10.0)  # [kg]
-RADIUS_RANGE = (0.0, 0.1)  # [m]
-INPUT_SOURCES = {"sliders": "sliders", "preset schedule": "schedule"}
+log = logging.getLogger(__name__)
+
+QUIET_SECONDS = 0.15  # [s] without edits before a widget is set back to the engine's value
+RUN_BUTTONS = ("Play", "Pause", "Step 10 ms", "Reset")
+INPUT_SOURCE_LABELS = {"sliders": "sliders", "schedule": "preset schedule"}
+MAX_TRACKED_COMMANDS = 4096  # command sequence numbers remembered to route notices to their sender
 
 
-def _nice_step(span: float) -> float:
-    """A round step close to span / SLIDER_STEPS (1, 2 or 5 times a power of ten)."""
-    raw = span / SLIDER_STEPS
-    exp = math.floor(math.log10(raw))
-    for m in (1.0, 2.0, 5.0, 10.0):
-        if m * 10.0**exp >= raw:
-            return m * 10.0**exp
-    return 10.0 ** (exp + 1)
+@dataclass
+class Binding:
+    """A widget and the engine value it shows."""
+
+    handle: object
+    read: Callable[[eng.Snapshot], object]
+    pending_seq: int = 0  # last command posted from this widget
+    edited_at: float = -math.inf  # [s, monotonic] last edit by a browser
+    dirty: bool = field(default=False)  # a browser may show something else than the server
+
+
+def publish_value(handle, value) -> None:
+    """Set a widget's value and send it to every browser, even if the server already holds it.
+
+    viser's ``handle.value = x`` sends nothing when the server-side value is
+    already x, and runs the widget's callbacks; neither is wanted here.
+    """
+    state = handle._impl
+    current = state.value
+    value = (
+        tuple(type(c)(v) for c, v in zip(current, value))
+        if isinstance(current, tuple)
+        else type(current)(value)
+    )
+    state.value = value
+    state.gui_api._websock_interface.queue_message(_messages.GuiUpdateMessage(state.uuid, {"value": value}))
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, tuple) or isinstance(b, tuple):
+        return tuple(a) == tuple(b)
+    return a == b
 
 
 class ControlPanel:
-    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, preset: Preset):
+    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, presets: dict[str, Preset]):
         self._server = server
         self._engine = engine
-        self._syncing = False
+        self._presets = dict(presets)
+        self._bindings: list[Binding] = []
+        self._origin: OrderedDict[int, int] = OrderedDict()  # command seq -> client id
+        self._origin_lock = threading.Lock()
+        self._download_lock = threading.Lock()
+        self._shown_preset_seq = -1
         gui = server.gui
-        self._preset_names = [p.name for p in list_presets()]
-        if preset.name not in self._preset_names:
-            self._preset_names.append(preset.name)
-        self._custom_presets = {preset.name: preset}
+        snap = engine.snapshot()
+        firewall.install(server, self._on_refused)
 
         with gui.add_folder("Run"):
-            buttons = gui.add_button_group("Simulation", ("Play", "Pause", "Step 10 ms", "Reset"))
-            buttons.on_click(self._on_run_button)
-            self.speed = gui.add_slider(
-                "speed factor [x real time]", min=0.1, max=10.0, step=0.1, initial_value=1.0
-            )
-            self.speed.on_update(lambda _: self._post(eng.SetSpeed(float(self.speed.value))))
-            self.preset = gui.add_dropdown("preset", tuple(self._preset_names), initial_value=preset.name)
-            self.preset.on_update(self._on_preset)
+            self.status = gui.add_markdown("")
+            self.run_buttons = gui.add_button_group("Simulation", RUN_BUTTONS)
+            self.run_buttons.on_click(self._guarded(self._on_run_button))
+            self.speed = self._slider(SPEED, lambda s: min(s.speed, SPEED.max), lambda v: eng.SetSpeed(v))
+            names = tuple(self._presets)
+            self.preset = gui.add_dropdown("preset", names, initial_value=snap.preset_name)
+            self._bind(self.preset, lambda s: s.preset_name, self._load_preset_command)
             self.input_source = gui.add_dropdown(
-                "input source", tuple(INPUT_SOURCES), initial_value="sliders"
+                INPUT_SOURCE.label, tuple(INPUT_SOURCE_LABELS.values()), initial_value="sliders"
             )
-            self.input_source.on_update(self._on_input_source)
+            by_label = {v: k for k, v in INPUT_SOURCE_LABELS.items()}
+            self._bind(
+                self.input_source,
+                lambda s: INPUT_SOURCE_LABELS[s.input_source],
+                lambda v: eng.SetInputSource(by_label.get(v, v)),
+            )
         with gui.add_folder("Inputs"):
-            self.tau = []
-            for i, label in enumerate(TAU_LABELS):
-                slider = gui.add_slider(label, min=-1.0, max=1.0, step=0.01, initial_value=0.0)
-                slider.on_update(lambda _, i=i, s=slider: self._post(eng.SetTau(i, float(s.value))))
-                self.tau.append(slider)
-            gui.add_button("zero all").on_click(self._on_zero)
+            self.tau = [
+                self._slider(spec, lambda s, i=i: s.tau_sliders[i], lambda v, i=i: eng.SetTau(i, v))
+                for i, spec in enumerate(snap.tau_inputs)
+            ]
+            gui.add_button("zero all").on_click(self._guarded(self._on_zero))
         with gui.add_folder("Arm"):
-            p = preset.params
-            self.mass = gui.add_slider("mass [kg]", *MASS_RANGE, step=0.05, initial_value=p.mass)
-            self.mass.on_update(self._on_mass)
-            self.radius = gui.add_slider("radius [m]", *RADIUS_RANGE, step=0.001, initial_value=p.radius)
-            self.radius.on_update(lambda e: self._update_params(e, radius=float(self.radius.value)))
-            self.distribution = gui.add_dropdown(
-                "mass distribution", ("uniform", "per_section"), initial_value=p.mass_distribution
+            self.mass = self._slider(MASS, lambda s: s.params.mass, self._mass_command)
+            self.radius = self._slider(
+                RADIUS, lambda s: s.params.radius, lambda v: eng.UpdateParams({"radius": v})
             )
-            self.distribution.on_update(
-                lambda e: self._update_params(
-                    e, mass_distribution=self.distribution.value, section_masses=None
-                )
+            self.distribution = gui.add_dropdown(
+                MASS_DISTRIBUTION.label,
+                MASS_DISTRIBUTION.options,
+                initial_value=snap.params.mass_distribution,
+            )
+            self._bind(
+                self.distribution,
+                lambda s: s.params.mass_distribution,
+                lambda v: eng.UpdateParams({"mass_distribution": v, "section_masses": None}),
             )
             with gui.add_folder("Extensions"):
-                vec3 = dict(min=(0.0, 0.0, 0.0), step=1e-4)
-                self.stiffness_d = gui.add_vector3("stiffness d1-d3 [N/m]", p.stiffness[:3], **vec3)
-                self.stiffness_k = gui.add_vector3("stiffness k1-k3 [N m^3]", p.stiffness[3:], **vec3)
-                self.damping_d = gui.add_vector3("damping d1-d3 [N s/m]", p.damping[:3], **vec3)
-                self.damping_k = gui.add_vector3("damping k1-k3 [N m^3 s]", p.damping[3:], **vec3)
-                self.gravity = gui.add_vector2("gravity g_x, g_z [m/s^2]", p.gravity, step=0.01)
-                for handle in (self.stiffness_d, self.stiffness_k):
-                    handle.on_update(
-                        lambda e: self._update_params(
-                            e, stiffness=tuple(self.stiffness_d.value) + tuple(self.stiffness_k.value)
-                        )
-                    )
-                for handle in (self.damping_d, self.damping_k):
-                    handle.on_update(
-                        lambda e: self._update_params(
-                            e, damping=tuple(self.damping_d.value) + tuple(self.damping_k.value)
-                        )
-                    )
-                self.gravity.on_update(lambda e: self._update_params(e, gravity=tuple(self.gravity.value)))
+                self.vectors = [self._vector(vec) for vec in VECTOR_INPUTS]
         with gui.add_folder("Data"):
-            self.download = gui.add_button("Download CSV")
-            self.download.on_click(self._on_download)
+            self.download_csv = gui.add_button("Download CSV (.csv.gz)")
+            self.download_csv.on_click(self._guarded(self._on_download_csv))
+            self.download_run = gui.add_button("Download run: CSV + metadata (.zip)")
+            self.download_run.on_click(self._guarded(self._on_download_run))
             self.recording = gui.add_markdown("")
-        self.sync_to(preset)
+        self.reconcile(snap)
+
+    # ---- building widgets ------------------------------------------------------------
+
+    def _bind(self, handle, read, build: Callable[[object], object]) -> Binding:
+        binding = Binding(handle, read)
+        self._bindings.append(binding)
+        handle.on_update(self._guarded(lambda event: self._on_edit(binding, event, build)))
+        return binding
+
+    def _slider(self, spec: NumberInput, read, build) -> object:
+        handle = self._server.gui.add_slider(
+            spec.label, min=spec.min, max=spec.max, step=spec.step, initial_value=spec.default
+        )
+        self._bind(handle, read, build)
+        return handle
+
+    def _vector(self, vec) -> object:
+        n = len(vec.entries)
+        add = self._server.gui.add_vector3 if n == 3 else self._server.gui.add_vector2
+        handle = add(
+            vec.label,
+            tuple(e.default for e in vec.entries),
+            min=tuple(e.min for e in vec.entries),
+            max=tuple(e.max for e in vec.entries),
+            step=vec.entries[0].step,
+        )
+        window = slice(vec.start, vec.start + n)
+
+        def build(value):
+            full = list(getattr(self._engine.snapshot().params, vec.key))
+            full[window] = [e.check(v) for e, v in zip(vec.entries, value)]
+            return eng.UpdateParams({vec.key: tuple(full)})
+
+        self._bind(handle, lambda s: getattr(s.params, vec.key)[window], build)
+        return handle
 
     # ---- callbacks: only post commands -------------------------------------------------
 
-    def _post(self, command) -> None:
-        if not self._syncing:
-            self._engine.post(command)
+    def _guarded(self, callback):
+        """A callback that logs and reports its own exceptions instead of losing them in viser's pool."""
+
+        def run(event) -> None:
+            try:
+                callback(event)
+            except Exception as exc:
+                log.exception("GUI callback failed")
+                self._notify(getattr(event, "client", None), "Internal error", f"{type(exc).__name__}: {exc}")
+
+        return run
+
+    def _on_edit(self, binding: Binding, event, build) -> None:
+        if event.client is None:  # written by the server itself
+            return
+        binding.edited_at = time.monotonic()
+        binding.dirty = True
+        try:
+            command = build(binding.handle.value)
+            seq = self._engine.post(command)
+        except InvalidCommandError as exc:
+            self._notify(event.client, "Not applied", str(exc))
+            return
+        binding.pending_seq = seq
+        self._remember(seq, event.client_id)
+
+    def _on_refused(self, client_id, handle) -> None:
+        """The firewall dropped a value from a browser: put its widget back soon, and say why."""
+        for binding in self._bindings:
+            if binding.handle is handle:
+                binding.dirty = True
+                binding.edited_at = time.monotonic()
+        client = self._server.get_clients().get(client_id)
+        label = getattr(handle, "label", "a setting")
+        self._notify(client, "Not applied", f"{label}: that value is not allowed here")
+
+    def _post_from(self, event, command) -> int | None:
+        try:
+            seq = self._engine.post(command)
+        except InvalidCommandError as exc:
+            self._notify(event.client, "Not applied", str(exc))
+            return None
+        self._remember(seq, event.client_id)
+        return seq
+
+    def _remember(self, seq: int, client_id) -> None:
+        with self._origin_lock:
+            self._origin[seq] = client_id
+            while len(self._origin) > MAX_TRACKED_COMMANDS:
+                self._origin.popitem(last=False)
+
+    def client_of(self, seq: int):
+        """The browser that posted command ``seq``, if it is still connected."""
+        with self._origin_lock:
+            client_id = self._origin.get(seq)
+        return None if client_id is None else self._server.get_clients().get(client_id)
 
     def _on_run_button(self, event) -> None:
+        if event.client is None:
+            return
         command = {
-            "Play": eng.Play(),
-            "Pause": eng.Pause(),
-            "Step 10 ms": eng.Step(),
-            "Reset": eng.Reset(),
-        }[event.target.value]
-        self._post(command)
+            "Play": eng.Play,
+            "Pause": eng.Pause,
+            "Step 10 ms": eng.Step,
+            "Reset": eng.Reset,
+        }.get(event.target.value)
+        if command is not None:
+            self._post_from(event, command())
 
-    def _on_input_source(self, _event) -> None:
-        source = INPUT_SOURCES.get(self.input_source.value)
-        if source is None:
+    def _on_zero(self, event) -> None:
+        if event.client is None:
             return
-        for slider in self.tau:  # in schedule mode the preset drives the inputs
-            slider.disabled = source == "schedule"
-        self._post(eng.SetInputSource(source))
+        seq = self._post_from(event, eng.SetTauVector((0.0,) * 6))
+        for binding in self._bindings:
+            if seq is not None and any(binding.handle is h for h in self.tau):
+                binding.pending_seq, binding.dirty = seq, True
 
-    def _on_zero(self, _event) -> None:
-        self._post(eng.SetTauVector((0.0,) * 6))
-        self._set_quietly(self.tau, [0.0] * 6)
-
-    def _update_params(self, event, **changes) -> None:
-        """Check the change against the current parameters, then post it (or tell the user why not)."""
-        if self._syncing:
-            return
-        try:
-            self._engine.snapshot().params.replace(**changes)
-        except ValueError as exc:
-            self._notify(event, "Parameter not changed", str(exc))
-            return
-        self._post(eng.UpdateParams(changes))
-
-    def _on_mass(self, event) -> None:
+    def _mass_command(self, value):
         params = self._engine.snapshot().params
-        mass = float(self.mass.value)
+        mass = MASS.check(value)
         changes: dict = {"mass": mass}
         if params.section_masses is not None:  # keep the sections' proportions
             scale = mass / params.mass
             changes["section_masses"] = tuple(m * scale for m in params.section_masses)
-        self._update_params(event, **changes)
+        return eng.UpdateParams(changes)
 
-    def _on_preset(self, event) -> None:
-        if self._syncing:
-            return
-        name = self.preset.value
-        if name not in self._preset_names:  # only the offered names: never a path from the browser
-            self._notify(event, "Preset not loaded", f"unknown preset {name!r}")
-            return
-        try:
-            preset = self._custom_presets.get(name) or load_preset(name)
-        except ValueError as exc:
-            self._notify(event, "Preset not loaded", str(exc))
-            return
-        self._engine.post(eng.LoadPreset(preset))
-        self.sync_to(preset)
+    def _load_preset_command(self, name):
+        preset = self._presets.get(name) if isinstance(name, str) else None
+        if preset is None:  # only the offered names: never a path from the browser
+            raise InvalidCommandError(f"unknown preset {name!r}")
+        return eng.LoadPreset(preset)
 
-    def _on_download(self, event) -> None:
+    def _download(self, event, build) -> None:
         if event.client is None:
             return
-        data = csv_bytes(self._engine.trajectory())
-        event.client.send_file_download("octarm_trajectory.csv", data, save_immediately=True)
-
-    def _notify(self, event, title: str, body: str) -> None:
-        clients = [event.client] if event.client is not None else self._server.get_clients().values()
-        for client in clients:
-            client.add_notification(title, body, color="yellow", auto_close_seconds=8.0)
-
-    # ---- writing widgets from the server side --------------------------------------------
-
-    def _set_quietly(self, handles, values) -> None:
-        self._syncing = True
+        if not self._download_lock.acquire(blocking=False):
+            self._notify(
+                event.client, "Download", "another download is being prepared; try again in a moment"
+            )
+            return
         try:
-            for handle, value in zip(handles, values):
-                handle.value = value
+            name, data = build()
         finally:
-            self._syncing = False
+            self._download_lock.release()
+        event.client.send_file_download(name, data, save_immediately=True)
 
-    def sync_to(self, preset: Preset) -> None:
-        """Show a newly loaded preset: slider ranges and values, parameters, input source."""
-        self._syncing = True
-        try:
-            tau0 = preset.schedule(0.0)
-            for slider, half_range, value in zip(self.tau, preset.tau_range, tau0):
-                half_range = max(float(half_range), abs(float(value)), 1e-12)
-                step = _nice_step(2.0 * half_range)
-                half_range = step * math.ceil(half_range / step)
-                slider.min, slider.max, slider.step = -half_range, half_range, step
-                slider.value = float(np.clip(value, -half_range, half_range))
-            p = preset.params
-            self.mass.max = max(MASS_RANGE[1], 2.0 * p.mass)
-            self.mass.value = p.mass
-            self.radius.value = p.radius
-            self.distribution.value = p.mass_distribution
-            self.stiffness_d.value, self.stiffness_k.value = p.stiffness[:3], p.stiffness[3:]
-            self.damping_d.value, self.damping_k.value = p.damping[:3], p.damping[3:]
-            self.gravity.value = p.gravity
-            constant = eng.input_source_for(preset) == "sliders"
-            self.input_source.value = "sliders" if constant else "preset schedule"
-            for slider in self.tau:
-                slider.disabled = not constant
-            if self.preset.value != preset.name:
-                self.preset.value = preset.name
-        finally:
-            self._syncing = False
+    def _on_download_csv(self, event) -> None:
+        def build():
+            _, chunks = self._engine.export()
+            data, _, _ = csv_gz_bytes(chunks)
+            return "octarm_trajectory.csv.gz", data
+
+        self._download(event, build)
+
+    def _on_download_run(self, event) -> None:
+        def build():
+            export, chunks = self._engine.export()
+            data, _ = run_zip_bytes(chunks, "octarm_trajectory", export.params, export.info)
+            return "octarm_trajectory.zip", data
+
+        self._download(event, build)
+
+    def _notify(self, client, title: str, body: str) -> None:
+        clients = [client] if client is not None else list(self._server.get_clients().values())
+        for c in clients:
+            c.add_notification(title, body, color="yellow", auto_close_seconds=8.0)
+
+    # ---- the engine is the truth ------------------------------------------------------------
+
+    def reconcile(self, snap: eng.Snapshot) -> None:
+        """Show the engine's settings: slider ranges of its preset, and every value once edits settle."""
+        if snap.preset_seq != self._shown_preset_seq:
+            self._shown_preset_seq = snap.preset_seq
+            for handle, spec in zip(self.tau, snap.tau_inputs):
+                handle.min, handle.max, handle.step = spec.min, spec.max, spec.step
+        schedule = snap.input_source == "schedule"
+        for handle in self.tau:  # in schedule mode the preset drives the inputs
+            if handle.disabled != schedule:
+                handle.disabled = schedule
+        now = time.monotonic()
+        for b in self._bindings:
+            if b.pending_seq > snap.applied_seq or now - b.edited_at < QUIET_SECONDS:
+                continue
+            value = b.read(snap)
+            if b.dirty or not _same(b.handle.value, value):
+                publish_value(b.handle, value)
+                b.dirty = False

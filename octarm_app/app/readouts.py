@@ -43,3 +43,13 @@ def format_readouts(snap: Snapshot) -> str:
         rows.append(("stopped", snap.failure))
     body = "\n".join(f"| {name} | {value} |" for name, value in rows)
     return "| | |\n|---|---|\n" + body
+
+
+def format_status(snap: Snapshot) -> str:
+    """One line for the Run folder: whether the simulation runs, at what speed, or why it stopped."""
+    if snap.failure:
+        return f"**■ Stopped** at t = {snap.t:.3f} s: {snap.failure}. Press **Reset** to start again."
+    if not snap.running:
+        return f"**⏸ Paused** at t = {snap.t:.3f} s. Press **Play** to run."
+    speed = "unpaced" if math.isinf(snap.speed) else f"speed {snap.speed:g}x"
+    return f"**▶ Running**: t = {snap.t:.2f} s, {snap.realtime_factor:.2f}x real time ({speed})"

@@ -92,6 +92,10 @@ class ArmScene:
         server.initial_camera.position = tuple(center + np.array([0.0, -1.25 * reach, 0.3 * reach]))
         server.initial_camera.look_at = tuple(center)
         server.initial_camera.up = (0.0, 0.0, 1.0)
+        for client in server.get_clients().values():  # browsers that opened the page during start-up
+            client.camera.position = server.initial_camera.position
+            client.camera.look_at = server.initial_camera.look_at
+            client.camera.up_direction = (0.0, 0.0, 1.0)
 
     def update(self, snapshot: Snapshot) -> None:
         """Move every node to the snapshot's configuration (call inside server.atomic())."""

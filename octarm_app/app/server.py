@@ -1,14 +1,19 @@
 """`serve`: the browser app. A viser server, one `SimEngine`, and a publisher loop.
 
-The main thread publishes engine snapshots to the scene (~30 Hz), the plots
-(~10 Hz) and the readouts (~4 Hz). The engine runs in its own thread;
-viser's own threads serve the page and run the GUI callbacks.
+The page is served at once; while the Numba kernels compile (a first start)
+or load from the cache, it shows the progress, and the arm goes live when
+they are ready, playing unless ``paused``. The main thread then publishes
+engine snapshots to the scene (~30 Hz), the plots (~10 Hz), the readouts
+and the Run folder's status (~4 Hz), and sets every widget back to the
+engine's values (`ControlPanel.reconcile`). The engine runs in its own
+thread; viser's own threads serve the page and run the GUI callbacks.
 """
 
 from __future__ import annotations
 
 import ipaddress
 import logging
+import math
 import signal
 import sys
 import threading
@@ -18,10 +23,11 @@ import numpy as np
 import viser
 
 from .. import engine as eng
-from ..io.presets import DEFAULT_PRESET, Preset, load_preset
+from ..inputs import InvalidCommandError, check_preset_fits
+from ..io.presets import DEFAULT_PRESET, Preset, PresetError, list_presets, load_preset
 from ..recorder import COL_Q, COL_T, COL_TAU
 from .controls import ControlPanel
-from .readouts import format_readouts
+from .readouts import format_readouts, format_status
 from .scene import SECTION_COLORS, ArmScene
 
 log = logging.getLogger(__name__)
@@ -32,6 +38,7 @@ READOUT_PERIOD = 0.25  # [s] readout refreshes
 PLOT_WINDOW_SECONDS = 10.0  # [s] of simulated time shown in the plots
 PLOT_POINTS = 500  # points per series sent to the plots
 COMPILE_NOTICE_AFTER = 2.0  # [s] of warm-up before "compiling..." is printed (a cache load takes < 1 s)
+ERROR_NOTICE_SECONDS = 10.0  # [s] between two notices to the browsers about publisher errors
 
 
 def _hex(rgb) -> str:
@@ -50,13 +57,15 @@ def is_loopback(host: str) -> bool:
 class ArmApp:
     """The scene and the GUI of one server, fed from one engine."""
 
-    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, preset: Preset):
+    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, presets: dict[str, Preset] | Preset):
         self.server = server
         self.engine = engine
+        if isinstance(presets, Preset):
+            presets = app_presets(presets)
         server.gui.configure_theme(show_share_button=False, control_width="medium")
         snap = engine.snapshot()
         self.scene = ArmScene(server, snap)
-        self.controls = ControlPanel(server, engine, preset)
+        self.controls = ControlPanel(server, engine, presets)
         gui = server.gui
         with gui.add_folder("Readouts"):
             self.readouts = gui.add_markdown(format_readouts(snap))
@@ -81,12 +90,13 @@ class ArmApp:
             }
         self._failure_seq = snap.failure_seq
         self._notice_seq = snap.notice_seq
+        self._last_error_notice = -math.inf
         server.on_client_connect(self._on_connect)
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         snap = self.engine.snapshot()
         if snap.failure:
-            client.add_notification("Simulation paused", snap.failure, color="red")
+            client.add_notification("Simulation stopped", snap.failure, color="red")
 
     def _broadcast(self, title: str, body: str, color: str) -> None:
         for client in self.server.get_clients().values():
@@ -101,10 +111,17 @@ class ArmApp:
         if snap.failure_seq != self._failure_seq:
             self._failure_seq = snap.failure_seq
             if snap.failure:
-                self._broadcast("Simulation paused", snap.failure, "red")
+                self._broadcast("Simulation stopped", snap.failure + " (press Reset to start again)", "red")
         if snap.notice_seq != self._notice_seq:
             self._notice_seq = snap.notice_seq
-            self._broadcast("Command not applied", snap.notice or "", "yellow")
+            client = self.controls.client_of(snap.notice_command)
+            if client is not None:
+                client.add_notification(
+                    "Not applied", snap.notice or "", color="yellow", auto_close_seconds=8.0
+                )
+            else:
+                self._broadcast("Not applied", snap.notice or "", "yellow")
+        self.controls.reconcile(snap)
         return snap
 
     def publish_plots(self) -> None:
@@ -121,40 +138,107 @@ class ArmApp:
             self.plots["forces"].data = (t, tau[:, 0], tau[:, 1], tau[:, 2])
             self.plots["moments"].data = (t, tau[:, 3], tau[:, 4], tau[:, 5])
 
+    def publish_readouts(self, snap: eng.Snapshot) -> None:
+        self.readouts.content = format_readouts(snap)
+        self.controls.status.content = format_status(snap)
+        self.controls.recording.content = f"{snap.recorded:,} samples recorded"
+
     def publish_forever(self, stop: threading.Event) -> None:
-        """Publish until ``stop`` is set (or KeyboardInterrupt)."""
+        """Publish until ``stop`` is set (or KeyboardInterrupt); an error in a round is logged, not fatal."""
         next_scene = next_plot = next_readout = time.monotonic()
         while not stop.is_set():
             now = time.monotonic()
-            if now >= next_scene:
-                snap = self.publish_scene()
-                next_scene += SCENE_PERIOD
-                if next_scene < now - SCENE_PERIOD:  # after a stall: one catch-up frame, not a burst
-                    next_scene = now
-                if now >= next_readout:
-                    self.readouts.content = format_readouts(snap)
-                    self.controls.recording.content = f"{snap.recorded:,} samples recorded"
-                    next_readout = now + READOUT_PERIOD
-            if now >= next_plot:
-                self.publish_plots()
-                next_plot = now + PLOT_PERIOD
+            try:
+                if now >= next_scene:
+                    snap = self.publish_scene()
+                    next_scene += SCENE_PERIOD
+                    if next_scene < now - SCENE_PERIOD:  # after a stall: one catch-up frame, not a burst
+                        next_scene = now
+                    if now >= next_readout:
+                        self.publish_readouts(snap)
+                        next_readout = now + READOUT_PERIOD
+                if now >= next_plot:
+                    self.publish_plots()
+                    next_plot = now + PLOT_PERIOD
+            except Exception as exc:  # keep publishing: one bad round must not freeze every browser
+                log.exception("publishing to the browsers failed")
+                next_scene, next_plot = now + SCENE_PERIOD, now + PLOT_PERIOD
+                if now - self._last_error_notice > ERROR_NOTICE_SECONDS:
+                    self._last_error_notice = now
+                    self._broadcast("Internal error", f"updating the view failed: {exc}", "yellow")
             stop.wait(max(0.0, min(next_scene, next_plot) - time.monotonic()))
 
 
-def _warm_up_with_notice() -> float:
-    """Compile or load the kernels, saying so if it takes long; returns the seconds it took."""
+def app_presets(start: Preset) -> dict[str, Preset]:
+    """The presets the dropdown offers: the shipped ones that fit the app, and the one it started with."""
+    presets = {}
+    for preset in list_presets():
+        try:
+            check_preset_fits(preset)
+        except InvalidCommandError as exc:
+            log.warning("preset %s not offered: %s", preset.name, exc)
+            continue
+        presets[preset.name] = preset
+    presets[start.name] = start
+    return presets
+
+
+class _StartupPanel:
+    """What the page shows while the kernels compile or load: a progress bar and the elapsed time."""
+
+    def __init__(self, server: viser.ViserServer):
+        self._started = time.monotonic()
+        self._what = "loading the Numba kernels"
+        with server.gui.add_folder("Starting") as self.folder:
+            self.text = server.gui.add_markdown(self._message())
+            self.bar = server.gui.add_progress_bar(0.0, animated=True)
+
+    def _message(self) -> str:
+        seconds = time.monotonic() - self._started
+        hint = (
+            " (a first start compiles them, later starts load the cache)"
+            if seconds > COMPILE_NOTICE_AFTER
+            else ""
+        )
+        return f"**Starting the simulation**: {self._what}{hint}... {seconds:.0f} s"
+
+    def progress(self, fraction: float, what: str) -> None:
+        self._what = f"compiling: {what}" if fraction < 1.0 else "ready"
+        self.bar.value = 100.0 * fraction
+        self.text.content = self._message()
+
+    def tick(self) -> None:
+        self.text.content = self._message()
+
+    def remove(self) -> None:
+        self.folder.remove()
+
+
+def _warm_up_in_background(panel: _StartupPanel, stop: threading.Event) -> float | None:
+    """Compile or load the kernels in a thread while the page shows progress; seconds, or None if stopped."""
     start = time.monotonic()
-    timer = threading.Timer(
-        COMPILE_NOTICE_AFTER,
-        lambda: print(
-            "compiling Numba kernels (first start only; later starts load the cache)...", flush=True
-        ),
-    )
-    timer.start()
-    try:
-        eng.warm_up()
-    finally:
-        timer.cancel()
+    done = threading.Event()
+    failure: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            eng.warm_up(progress=panel.progress)
+        except BaseException as exc:  # re-raised in the serving thread
+            failure.append(exc)
+        finally:
+            done.set()
+
+    threading.Thread(target=run, name="octarm-warm-up", daemon=True).start()
+    printed = False
+    while not done.wait(0.5):
+        if stop.is_set():
+            return None
+        panel.tick()
+        if not printed and time.monotonic() - start > COMPILE_NOTICE_AFTER:
+            print("compiling Numba kernels (first start only; later starts load the cache)...", flush=True)
+            printed = True
+    if failure:
+        raise failure[0]
     return time.monotonic() - start
 
 
@@ -163,21 +247,26 @@ def serve(
     port: int = 8080,
     preset: str = DEFAULT_PRESET,
     *,
+    paused: bool = False,
     stop: threading.Event | None = None,
     on_ready=None,
 ) -> None:
-    """Run the browser app until Ctrl-C (or until ``stop`` is set).
+    """Run the browser app until Ctrl-C, SIGTERM, or until ``stop`` is set.
 
     host: interface to bind; the default is loopback only. Anything else
         exposes an unauthenticated server and prints a warning.
     port: preferred port; if it is busy viser takes the next free one, and the
         URL printed is the port really bound.
-    preset: shipped preset name or path of a preset file.
-    on_ready: called with the bound URL once the app is up (tests use it).
+    preset: shipped preset name or path of a preset file; its parameters must
+        lie within the app's declared inputs (`octarm_app.inputs`).
+    paused: start with the simulation paused (default: it plays at once).
+    on_ready: called with the bound URL once the arm is live (tests use it).
     """
     loaded = load_preset(preset)
-    seconds = _warm_up_with_notice()
-    log.info("kernels ready in %.1f s", seconds)
+    try:
+        check_preset_fits(loaded)
+    except InvalidCommandError as exc:
+        raise PresetError(str(exc)) from None
     if not is_loopback(host):
         print(
             f"WARNING: binding {host}: the app has no authentication; anyone who can reach "
@@ -186,20 +275,33 @@ def serve(
             flush=True,
         )
     server = viser.ViserServer(host=host, port=port, verbose=False)
-    engine = eng.SimEngine(loaded)
     stop = stop or threading.Event()
     previous_sigterm = None
     if threading.current_thread() is threading.main_thread():
         # `docker stop` and service managers send SIGTERM: shut down as cleanly as on Ctrl-C.
         previous_sigterm = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+    engine = None
     try:
-        app = ArmApp(server, engine, loaded)
-        engine.start()
+        server.gui.configure_theme(show_share_button=False, control_width="medium")
         shown_host = "127.0.0.1" if host in ("0.0.0.0", "localhost") else host
         url = f"http://{shown_host}:{server.get_port()}"
         print(
             f"octarm_app: serving {host}:{server.get_port()}, preset {loaded.name!r}: "
             f"open {url}  (Ctrl-C to stop)",
+            flush=True,
+        )
+        panel = _StartupPanel(server)
+        seconds = _warm_up_in_background(panel, stop)
+        if seconds is None:
+            return
+        panel.remove()
+        engine = eng.SimEngine(loaded)
+        app = ArmApp(server, engine, app_presets(loaded))
+        engine.start()
+        if not paused:
+            engine.post(eng.Play())
+        print(
+            f"octarm_app: arm live ({'paused' if paused else 'playing'}; kernels ready in {seconds:.1f} s)",
             flush=True,
         )
         if on_ready is not None:
@@ -208,7 +310,8 @@ def serve(
     except KeyboardInterrupt:
         pass
     finally:
-        engine.stop()
+        if engine is not None:
+            engine.stop()
         server.stop()
         if previous_sigterm is not None:
             signal.signal(signal.SIGTERM, previous_sigterm)

@@ -1,0 +1,85 @@
+"""The GUI's protocol boundary: a client may change a widget's value, nothing else, and only validly.
+
+viser 1.1.1 trusts what a browser sends for a GUI input: any property
+(``disabled``, ``min``, ``options``, ...) can be set, values are cast with the
+current value's type (so NaN, 1e308 or any string for a dropdown get in), and
+the change is broadcast to every other browser before an app callback can
+refuse it (../shared/viser-notes.md, "A browser is an untrusted client").
+
+`install` replaces viser's handler of ``GuiUpdateMessage`` by one that lets
+through only a ``value`` that fits the widget as the *server* declared it:
+a finite number within the widget's own min/max, a tuple of those of the
+right length, a bool for a checkbox or a button, one of the offered options
+for a dropdown or button group. Anything else is dropped before viser sees
+it, and ``on_refused(client_id, handle)`` is told so the app can put the
+sender's widget back to the value the server holds. The app's callbacks and
+the engine's commands check again (defence in depth); this layer keeps bad
+values from ever being stored or broadcast.
+
+This uses two private viser names (the websocket interface's handler table
+and ``GuiApi._handle_gui_updates``); viser is pinned to 1.1.x for it, and
+tests/test_hostile_client.py checks the behaviour over a real websocket.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+
+import viser
+from viser import _messages
+
+log = logging.getLogger(__name__)
+
+
+def _number_ok(x: object, lo: float | None, hi: float | None) -> bool:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    if not math.isfinite(x):
+        return False
+    return (lo is None or x >= lo) and (hi is None or x <= hi)
+
+
+def value_fits(state, value: object) -> bool:
+    """Whether ``value`` is one the widget (viser's handle state) can take, by its server-side props."""
+    current = state.value
+    options = getattr(state, "options", None)
+    if isinstance(current, bool):
+        return isinstance(value, bool)
+    if isinstance(current, str):
+        return isinstance(value, str) and (options is None or value in options)
+    if isinstance(current, (int, float)):
+        return _number_ok(value, getattr(state, "min", None), getattr(state, "max", None))
+    if isinstance(current, tuple):
+        if not isinstance(value, (list, tuple)) or len(value) != len(current):
+            return False
+        lo = getattr(state, "min", None) or (None,) * len(current)
+        hi = getattr(state, "max", None) or (None,) * len(current)
+        return all(_number_ok(v, a, b) for v, a, b in zip(value, lo, hi))
+    return False
+
+
+def install(server: viser.ViserServer, on_refused: Callable[[int, object], None]) -> None:
+    """Put the value filter in front of viser's GUI update handler of ``server``."""
+    gui = server.gui
+    interface = gui._websock_interface
+    original = gui._handle_gui_updates
+    interface.unregister_handler(_messages.GuiUpdateMessage, original)
+
+    async def filtered(client_id, message: _messages.GuiUpdateMessage) -> None:
+        try:
+            handle = gui._gui_input_handle_from_uuid.get(message.uuid)
+            if handle is None or not isinstance(message.updates, dict):
+                return
+            state = handle._impl
+            if set(message.updates) != {"value"} or not value_fits(state, message.updates["value"]):
+                log.info("dropped a GUI update from client %s: %.200r", client_id, message.updates)
+                on_refused(client_id, handle)
+                return
+        except Exception:  # a malformed message: never let it reach viser's handler
+            log.info("dropped a malformed GUI update from client %s", client_id, exc_info=True)
+            return
+        await original(client_id, message)
+
+    interface.register_handler(_messages.GuiUpdateMessage, filtered)
