@@ -1,4 +1,10 @@
-"""Trajectories of the arm: `simulate` and the `Trajectory` it returns."""
+"""Trajectories of the arm: `simulate` and the `Trajectory` it returns.
+
+A run holds at most `MAX_SAMPLES` (5,000,000) samples, round(t_end / dt) + 1:
+while it runs its arrays take about 0.5 kB per sample (2.5 GB at the limit),
+and its CSV about 440 bytes per sample. `simulate` refuses a longer grid with
+a ValueError naming t_end, dt and the limit, before allocating anything.
+"""
 
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ TauInput = Schedule | Callable[[float, np.ndarray, np.ndarray], np.ndarray] | np
 DEFAULT_RTOL = 1e-8
 DEFAULT_ATOL = 1e-10
 DEFAULT_MAX_STEPS = 10_000_000
+MAX_SAMPLES = 5_000_000  # samples per run, round(t_end / dt) + 1
 
 
 class SimulationError(RuntimeError):
@@ -121,7 +128,15 @@ def _time_grid(t_end: float, dt: float) -> np.ndarray:
     for name, x in (("t_end", t_end), ("dt", dt)):
         if not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
             raise ValueError(f"{name} must be a finite number > 0 s, got {x!r}")
-    n = round(t_end / dt)
+    ratio = t_end / dt  # may be inf for a tiny dt
+    if not ratio < MAX_SAMPLES - 0.5:  # i.e. round(ratio) + 1 > MAX_SAMPLES
+        samples = f"{round(ratio) + 1:,}" if ratio < 1e15 else f"about {ratio:.3g}"
+        samples = samples if math.isfinite(ratio) else "too many"
+        raise ValueError(
+            f"t_end = {t_end} s with dt = {dt} s gives {samples} samples, more than "
+            f"MAX_SAMPLES = {MAX_SAMPLES:,}: raise dt or shorten t_end"
+        )
+    n = round(ratio)
     if n < 1 or abs(n * dt - t_end) > 1e-9 * t_end:
         raise ValueError(f"t_end = {t_end} s must be a whole multiple of dt = {dt} s")
     return np.arange(n + 1) * dt
@@ -260,7 +275,8 @@ def simulate(
         (a KeyboardInterrupt between chunks stops the run).
 
     Raises SimulationError, with the valid part of the trajectory attached,
-    if the state leaves the model's domain (MODEL.md, Validity).
+    if the state leaves the model's domain (MODEL.md, Validity), and
+    ValueError for a grid of more than `MAX_SAMPLES` (5,000,000) samples.
     """
     if not isinstance(params, ArmParams):
         raise TypeError(f"params must be an ArmParams, got {type(params).__name__}")

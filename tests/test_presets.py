@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ from octarm_app import ArmParams, Schedule, Segment, generalized_forces, simulat
 from octarm_app.checks import check_trajectory
 from octarm_app.io.presets import (
     DEFAULT_PRESET,
+    MAX_MAGNITUDE,
     Preset,
     PresetError,
     list_presets,
@@ -20,6 +22,7 @@ from octarm_app.io.presets import (
     preset_dir,
     preset_names,
 )
+from octarm_app.simulate import MAX_SAMPLES, _time_grid
 
 SHIPPED = {
     "paper_step_extension",
@@ -268,6 +271,22 @@ MALFORMED = {
         "inputs.tau3",
         "array of segment tables",
     ),
+    "huge slider range": (
+        _edit("tau_range = [0.001,", "tau_range = [1e308,"),
+        "sliders.tau_range[0]",
+        "6 numbers > 0",
+    ),
+    "huge mass": (_edit("mass = 1.5 ", "mass = 1e308 "), "params.mass", "kg"),
+    "huge gravity": (_edit("gravity = [0.0, 0.0]", "gravity = [1e308, 0.0]"), "params.gravity[0]", "g_x"),
+    "huge negative gravity": (
+        _edit("gravity = [0.0, 0.0]", "gravity = [0.0, -2e6]"),
+        "params.gravity[1]",
+        "2 numbers",
+    ),
+    "huge integer": (_edit("mass = 1.5 ", "mass = 1000001 "), "params.mass", "kg"),
+    "huge segment end": (_edit("end = 5.0", "end = 1e300"), "inputs.tau3[0].end", "> start"),
+    "too many samples": (_edit("t_end = 10.0 ", "t_end = 10000.0 "), "run.t_end", "5,000,000 samples"),
+    "too many samples, tiny dt": (_edit("dt = 0.001 ", "dt = 1e-300 "), "run.t_end", "5,000,000 samples"),
 }
 
 
@@ -358,3 +377,105 @@ def test_source_tree_and_package_data_agree():
     src = Path(__file__).resolve().parents[1] / "static_presets"
     if src.is_dir() and folder != src:  # an installed copy: same files
         assert sorted(p.name for p in folder.glob("*.toml")) == sorted(p.name for p in src.glob("*.toml"))
+
+
+# --------------------------------------------------------------------------- limits
+
+
+def _load_text(tmp_path, text):
+    path = tmp_path / "limits.toml"
+    path.write_text(text)
+    return path, load_preset(path)
+
+
+def test_max_magnitude_is_documented_and_is_1e6():
+    from octarm_app.io import presets
+
+    assert MAX_MAGNITUDE == 1e6
+    assert "MAX_MAGNITUDE" in presets.__doc__ and "1e6" in presets.__doc__
+
+
+@pytest.mark.parametrize(
+    "old, new, key",
+    [
+        ("tau_range = [0.001,", "tau_range = [1e308,", "sliders.tau_range[0]"),
+        ("mass = 1.5 ", "mass = 1e308 ", "params.mass"),
+        ("gravity = [0.0, 0.0]", "gravity = [1e308, 0.0]", "params.gravity[0]"),
+        ("mass = 1.5 ", "mass = 1_000_000.000001 ", "params.mass"),
+        ("q0 = [0.3, 0.3, 0.3, 0.1, 0.1, 0.1]", "q0 = [0.3, 0.3, 0.3, 0.1, 0.1, -1e7]", "initial.q0[5]"),
+        ("mass = 1.5 ", "mass = " + "9" * 400 + " ", "params.mass"),
+    ],
+)
+def test_numbers_above_max_magnitude_are_refused(tmp_path, old, new, key):
+    path = tmp_path / "huge.toml"
+    path.write_text(_edit(old, new))
+    with pytest.raises(PresetError) as info:
+        load_preset(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: {key}: ")
+    assert "too large, numbers must have magnitude <= 1e+06" in message
+    assert "(allowed: " in message and "\n" not in message
+
+
+def test_numbers_at_max_magnitude_and_an_infinite_end_are_accepted(tmp_path):
+    text = _edit("tau_range = [0.001,", f"tau_range = [{MAX_MAGNITUDE!r},")
+    text = text.replace("end = 5.0", "end = inf", 1)
+    text = text.replace("gravity = [0.0, 0.0]", f"gravity = [-{MAX_MAGNITUDE!r}, 1000000]", 1)
+    _, p = _load_text(tmp_path, text)
+    assert p.tau_range[0] == 1e6
+    assert p.params.gravity == (-1e6, 1e6)
+    assert p.schedule.channels[2][0].end == math.inf
+
+
+def test_an_integer_too_long_for_python_is_a_preset_error(tmp_path):
+    path = tmp_path / "long.toml"
+    path.write_text(_edit("mass = 1.5 ", "mass = " + "9" * 5000 + " "))
+    with pytest.raises(PresetError, match=r"long\.toml: not valid TOML: "):
+        load_preset(path)
+
+
+def test_max_samples_is_5_million_and_documented():
+    module = sys.modules["octarm_app.simulate"]  # the package rebinds the name to the function
+
+    assert MAX_SAMPLES == 5_000_000
+    for doc in (module.__doc__, simulate.__doc__):
+        assert "MAX_SAMPLES" in doc and "5,000,000" in doc
+
+
+def test_time_grid_refuses_more_than_max_samples_naming_t_end_dt_and_the_limit():
+    dt = 0.5  # exact in binary: (n - 1) * dt is exact, no rounding near the limit
+    grid = _time_grid((MAX_SAMPLES - 1) * dt, dt)
+    assert grid.shape == (MAX_SAMPLES,) and grid[-1] == (MAX_SAMPLES - 1) * dt
+    del grid
+    with pytest.raises(ValueError) as info:
+        _time_grid(MAX_SAMPLES * dt, dt)
+    message = str(info.value)
+    assert f"t_end = {MAX_SAMPLES * dt} s" in message and "dt = 0.5 s" in message
+    assert f"{MAX_SAMPLES + 1:,} samples" in message and "MAX_SAMPLES = 5,000,000" in message
+    for t_end, dt in ((1.0, 1e-320), (1e6, 1e-300)):  # t_end / dt overflows or is astronomically large
+        with pytest.raises(ValueError, match="MAX_SAMPLES"):
+            _time_grid(t_end, dt)
+
+
+def test_simulate_refuses_a_grid_beyond_max_samples():
+    p = load_preset("paper_step_extension")
+    with pytest.raises(ValueError, match="MAX_SAMPLES = 5,000,000"):
+        simulate(p.params, p.q0, t_end=10_000.0, dt=1e-3)
+
+
+def test_preset_at_the_sample_limit_loads_and_one_more_is_refused(tmp_path):
+    at_limit = _edit("t_end = 10.0 ", f"t_end = {(MAX_SAMPLES - 1) * 0.002!r} ").replace(
+        "dt = 0.001 ", "dt = 0.002 ", 1
+    )
+    _, p = _load_text(tmp_path, at_limit)
+    assert round(p.t_end / p.dt) + 1 == MAX_SAMPLES
+    over = _edit("t_end = 10.0 ", f"t_end = {MAX_SAMPLES * 0.002!r} ").replace(
+        "dt = 0.001 ", "dt = 0.002 ", 1
+    )
+    path = tmp_path / "over.toml"
+    path.write_text(over)
+    with pytest.raises(PresetError) as info:
+        load_preset(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: run.t_end: ")
+    assert f"gives {MAX_SAMPLES + 1:,} samples, more than MAX_SAMPLES = 5,000,000" in message

@@ -27,6 +27,12 @@ out of range are refused with a `PresetError` that names the file, the key
 path (``params.stiffness[2]``, ``inputs.tau3[0].kind``) and the allowed
 values. Nothing in a file is ever evaluated as code.
 
+Two limits keep a preset's numbers from overflowing downstream (in the
+model's products of masses, stiffnesses and lengths, and in the slider
+maths): every number must have magnitude at most `MAX_MAGNITUDE` (1e6; a
+segment's ``end = inf`` stays allowed), and a run may have at most
+`octarm_app.simulate.MAX_SAMPLES` samples, round(t_end / dt) + 1.
+
 The shipped presets live in ``static_presets/`` of the source tree, which the
 wheel installs as ``octarm_app/static_presets/``.
 """
@@ -47,6 +53,7 @@ from msgspec import UNSET, Meta, UnsetType
 
 from ..params import ArmParams
 from ..schedule import CHANNEL_NAMES, KIND_CODES, Schedule, Segment
+from ..simulate import MAX_SAMPLES
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -55,6 +62,7 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "DEFAULT_PRESET",
+    "MAX_MAGNITUDE",
     "METHODS",
     "Preset",
     "PresetError",
@@ -67,6 +75,7 @@ __all__ = [
 DEFAULT_PRESET = "octarm_interactive"
 METHODS = ("rk4", "adaptive", "scipy")
 BUILTIN_PREFIX = "builtin:"
+MAX_MAGNITUDE = 1e6  # largest |number| in a preset (except a segment's end = inf)
 
 # Default slider spans when a channel has springs: the pose change a full slider gives.
 SLIDER_SPAN_LENGTH = 0.08  # [m]
@@ -179,7 +188,9 @@ _ALLOWED: dict[str, str] = {
     "initial.q0": "6 numbers [d1, d2, d3 in m, each > params.min_length; k1, k2, k3 in 1/m]",
     "initial.qd0": "6 numbers [m/s, m/s, m/s, 1/(m s), 1/(m s), 1/(m s)]",
     "run": "a table with t_end, dt (required) and method",
-    "run.t_end": "a number > 0 [s], a whole multiple of run.dt",
+    "run.t_end": (
+        f"a number > 0 [s], a whole multiple of run.dt, with at most {MAX_SAMPLES:,} samples (t_end / dt + 1)"
+    ),
     "run.dt": "a number > 0 [s], at most run.t_end",
     "run.method": "'rk4', 'adaptive' or 'scipy'",
     "inputs": "a table with keys tau1 .. tau6",
@@ -239,7 +250,7 @@ class _Context:
 
 
 def _check_numbers(ctx: _Context, value: Any, path: str = "") -> None:
-    """Refuse NaN anywhere and infinities except a segment's ``end = inf``."""
+    """Refuse NaN anywhere, infinities except a segment's ``end = inf``, and |x| > MAX_MAGNITUDE."""
     if isinstance(value, dict):
         for k, v in value.items():
             _check_numbers(ctx, v, _join(path, str(k)))
@@ -250,6 +261,17 @@ def _check_numbers(ctx: _Context, value: Any, path: str = "") -> None:
         if value == math.inf and re.fullmatch(r"inputs\.tau[1-6]\[\d+\]\.end", path):
             return
         raise ctx.error(path, f"{value} is not allowed, numbers must be finite")
+    elif isinstance(value, (int, float)) and not isinstance(value, bool) and abs(value) > MAX_MAGNITUDE:
+        raise ctx.error(
+            path, f"{_shown(value)} is too large, numbers must have magnitude <= {MAX_MAGNITUDE:g}"
+        )
+
+
+def _shown(x: float | int) -> str:
+    """A number for a message; a huge TOML integer by its order of magnitude."""
+    if isinstance(x, float) or abs(x) < 10**20:
+        return repr(x)
+    return f"{'-' if x < 0 else ''}~1e{math.floor((x.bit_length() - 1) * math.log10(2))} (an integer)"
 
 
 def _validation_error(ctx: _Context, exc: msgspec.ValidationError) -> PresetError:
@@ -319,7 +341,16 @@ def _build_schedule(ctx: _Context, spec: _Inputs) -> Schedule:
 def _check_run(ctx: _Context, run: _Run) -> None:
     if run.dt > run.t_end:
         raise ctx.error("run.dt", f"dt = {run.dt} s is longer than t_end = {run.t_end} s")
-    n = round(run.t_end / run.dt)
+    ratio = run.t_end / run.dt  # may be inf for a tiny dt
+    if not ratio < MAX_SAMPLES - 0.5:  # i.e. round(ratio) + 1 > MAX_SAMPLES
+        samples = f"{round(ratio) + 1:,}" if ratio < 1e15 else f"about {ratio:.3g}"
+        samples = samples if math.isfinite(ratio) else "too many"
+        raise ctx.error(
+            "run.t_end",
+            f"t_end = {run.t_end} s with dt = {run.dt} s gives {samples} samples, "
+            f"more than MAX_SAMPLES = {MAX_SAMPLES:,}",
+        )
+    n = round(ratio)
     if abs(n * run.dt - run.t_end) > 1e-9 * run.t_end:
         raise ctx.error("run.t_end", f"t_end = {run.t_end} s is not a whole multiple of dt = {run.dt} s")
 
@@ -418,7 +449,7 @@ def parse_preset(text: str, source: str, name: str) -> Preset:
     ctx = _Context(source)
     try:
         raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except ValueError as exc:  # TOMLDecodeError, or an integer too long to convert
         raise ctx.error("", f"not valid TOML: {exc}", "") from None
     _check_numbers(ctx, raw)
     try:
