@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import datetime as dt
+import gzip
+import hashlib
+import io
 import json
 import os
 import types
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,12 +205,12 @@ def test_interrupted_csv_write_leaves_no_partial_or_temp_file(traj, tmp_path, mo
 
 @pytest.mark.parametrize("mode", ["write", "fsync"])
 def test_interrupted_sidecar_write_keeps_existing_pair(traj, tmp_path, monkeypatch, mode):
-    """Interrupted while writing the sidecar (written first): both old files intact, no temp files."""
+    """Interrupted while writing the sidecar (written second): both old files intact, no temp files."""
     path = tmp_path / "out.csv"
     old = oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3)
     old.to_csv(path)
     good_csv, good_json = path.read_bytes(), (tmp_path / "out.json").read_bytes()
-    monkeypatch.setattr(tcsv, "os", _interrupting_os(1, mode))
+    monkeypatch.setattr(tcsv, "os", _interrupting_os(2, mode))
     with pytest.raises(KeyboardInterrupt):
         traj.to_csv(path)
     monkeypatch.undo()
@@ -216,7 +221,7 @@ def test_interrupted_sidecar_write_keeps_existing_pair(traj, tmp_path, monkeypat
 
 @pytest.mark.parametrize("existing", [False, True])
 def test_interrupted_csv_write_keeps_csv_and_sidecar_consistent(traj, tmp_path, monkeypatch, existing):
-    """Interrupted while writing the CSV (after the sidecar): the pair on disk must still match.
+    """Interrupted while writing the CSV (written first): the pair on disk must still match.
 
     Either the old pair is intact, or (no previous file) nothing is left behind.
     """
@@ -226,9 +231,328 @@ def test_interrupted_csv_write_keeps_csv_and_sidecar_consistent(traj, tmp_path, 
         old = oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3)
         old.to_csv(path)
         before = {name: (tmp_path / name).read_bytes() for name in ("out.csv", "out.json")}
-    monkeypatch.setattr(tcsv, "os", _interrupting_os(2, "write"))  # the second of the two files
+    monkeypatch.setattr(tcsv, "os", _interrupting_os(1, "write"))  # the first of the two files
     with pytest.raises(KeyboardInterrupt):
         traj.to_csv(path)
     monkeypatch.undo()
     after = {name: (tmp_path / name).read_bytes() for name in os.listdir(tmp_path)}
     assert after == before
+
+
+# --------------------------------------------------------------------------- streaming writer
+
+
+def _savetxt_bytes(table) -> bytes:
+    """The reference: what np.savetxt writes for a table (the format's definition)."""
+    buf = io.StringIO()
+    np.savetxt(buf, table, fmt="%.17g", delimiter=",", header=",".join(EXPECTED_COLUMNS), comments="")
+    return buf.getvalue().encode()
+
+
+def _awkward_table(n=500, seed=7):
+    """Random float64 rows with negative zero, subnormals, tiny and huge values, integers, nan and inf."""
+    rng = np.random.default_rng(seed)
+    ncols = len(EXPECTED_COLUMNS)
+    table = rng.standard_normal((n, ncols)) * 10.0 ** rng.integers(-300, 300, size=(n, ncols))
+    specials = np.array(
+        [-0.0, 0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 1.7976931348623157e308, -1e300, 1e-300]
+        + [1.0, -3.0, 0.1, 1 / 3, 123456789012345678.0, 2.0**53 + 2, np.nan, np.inf, -np.inf]
+    )
+    mask = rng.random((n, ncols)) < 0.2
+    table[mask] = rng.choice(specials, size=int(mask.sum()))
+    table[0, : len(specials)] = specials
+    return table
+
+
+def test_header_and_rows_are_byte_identical_to_savetxt():
+    table = _awkward_table()
+    assert np.signbit(table[0, 0]) and table[0, 0] == 0.0  # a negative zero is in it
+    reference = _savetxt_bytes(table)
+    assert tcsv.csv_header() == (",".join(EXPECTED_COLUMNS) + "\n").encode()
+    assert tcsv.csv_header() + tcsv.format_rows(table) == reference
+    assert reference.splitlines()[1].split(b",")[0] == b"-0"
+    # non-contiguous views and slices format like copies
+    assert tcsv.format_rows(np.asfortranarray(table)[5:9]) == _savetxt_bytes(table[5:9]).split(b"\n", 1)[1]
+
+
+def test_csv_bytes_is_savetxt_of_the_trajectory_table(traj):
+    columns = _expected_arrays(traj)
+    table = np.column_stack([columns[name] for name in EXPECTED_COLUMNS])
+    assert tcsv.csv_bytes(traj) == _savetxt_bytes(table)
+
+
+def test_format_rows_of_no_rows_and_bad_shapes():
+    assert tcsv.format_rows(np.empty((0, len(EXPECTED_COLUMNS)))) == b""
+    with pytest.raises(ValueError, match="shape"):
+        tcsv.format_rows(np.zeros((3, len(EXPECTED_COLUMNS) - 1)))
+    with pytest.raises(ValueError, match="shape"):
+        tcsv.format_rows(np.zeros(len(EXPECTED_COLUMNS)))
+    with pytest.raises(ValueError, match="real numbers"):
+        tcsv.format_rows(np.zeros((2, len(EXPECTED_COLUMNS)), dtype=complex))
+
+
+def _chunks_of(table, sizes):
+    a = 0
+    for size in sizes:
+        yield table[a : a + size]
+        a += size
+    assert a == len(table)
+
+
+@pytest.mark.parametrize("sizes", [[500], [1, 0, 2, 97, 400], [250, 250]])
+def test_write_csv_stream_returns_rows_and_sha256_of_what_it_wrote(sizes):
+    table = _awkward_table()
+    reference = _savetxt_bytes(table)
+    buf = io.BytesIO()
+    rows, sha = tcsv.write_csv_stream(_chunks_of(table, sizes), buf)
+    assert buf.getvalue() == reference
+    assert rows == len(table) == reference.count(b"\n") - 1
+    assert sha == hashlib.sha256(reference).hexdigest()
+
+
+def test_write_csv_stream_with_no_chunks_writes_the_header():
+    buf = io.BytesIO()
+    assert tcsv.write_csv_stream([], buf) == (0, hashlib.sha256(buf.getvalue()).hexdigest())
+    assert buf.getvalue() == (",".join(EXPECTED_COLUMNS) + "\n").encode()
+
+
+def test_write_csv_stream_writes_each_chunk_before_taking_the_next():
+    """Streaming: when chunk k is requested, chunks 0 .. k-1 are already written (bounded memory)."""
+    table = _awkward_table(n=40)
+    written: list[bytes] = []
+
+    class Sink:
+        def write(self, data):
+            written.append(bytes(data))
+            return len(data)
+
+    def chunks():
+        for k in range(4):
+            assert len(written) == 1 + k  # the header, then one write per earlier chunk
+            yield table[10 * k : 10 * k + 10]
+
+    rows, _ = tcsv.write_csv_stream(chunks(), Sink())
+    assert rows == 40 and b"".join(written) == _savetxt_bytes(table)
+
+
+def test_write_csv_stream_into_gzip_and_zip_hashes_the_uncompressed_bytes():
+    table = _awkward_table(n=200)
+    reference = _savetxt_bytes(table)
+    gz_buf = io.BytesIO()
+    with gzip.GzipFile(fileobj=gz_buf, mode="wb") as gz:
+        rows, sha = tcsv.write_csv_stream(_chunks_of(table, [64, 64, 72]), gz)
+    assert gzip.decompress(gz_buf.getvalue()) == reference
+    assert (rows, sha) == (200, hashlib.sha256(reference).hexdigest())
+    zip_buf = io.BytesIO()
+    with zipfile.ZipFile(zip_buf, "w", compression=zipfile.ZIP_DEFLATED) as zf, zf.open("run.csv", "w") as f:
+        rows, sha = tcsv.write_csv_stream(_chunks_of(table, [200]), f)
+    with zipfile.ZipFile(zip_buf) as zf:
+        assert zf.read("run.csv") == reference
+    assert (rows, sha) == (200, hashlib.sha256(reference).hexdigest())
+
+
+def test_csv_digest_counts_complete_data_rows_fed_in_any_pieces():
+    data = _savetxt_bytes(_awkward_table(n=30))
+    digest = tcsv.CsvDigest()
+    for a in range(0, len(data), 7):
+        digest.update(data[a : a + 7])
+    assert digest.rows == 30 and digest.size == len(data)
+    assert digest.hexdigest() == hashlib.sha256(data).hexdigest()
+    cut = tcsv.CsvDigest()
+    cut.update(data[:-5])  # the last row without its end
+    assert cut.rows == 29
+
+
+# --------------------------------------------------------------------------- sidecar checksum, verify
+
+
+def test_sidecar_records_the_csv_name_rows_and_sha256(traj, tmp_path):
+    path = traj.to_csv(tmp_path / "run 1.csv")
+    meta = json.loads((tmp_path / "run 1.json").read_text())
+    data = path.read_bytes()
+    assert meta["csv"] == {
+        "file": "run 1.csv",
+        "rows": len(traj),
+        "sha256": hashlib.sha256(data).hexdigest(),
+    }
+    assert meta["samples"] == len(traj) == data.count(b"\n") - 1
+    assert tcsv.verify_trajectory_files(path) == []
+
+
+def test_run_metadata_without_rows():
+    meta = tcsv.run_metadata(
+        PARAMS,
+        None,
+        None,
+        {"method": "rk4", "dt": 0.001, "schedule": SCHEDULE.to_dict()},
+        csv_rows=0,
+        csv_sha256=hashlib.sha256(tcsv.csv_header()).hexdigest(),
+        csv_name="empty.csv",
+    )
+    assert meta["q0"] is None and meta["qd0"] is None
+    assert meta["samples"] == 0
+    assert meta["integrator"] == {"method": "rk4", "dt": 0.001}
+    assert Schedule.from_dict(meta["schedule"]) == SCHEDULE
+    assert oa.ArmParams(**meta["params"]) == PARAMS
+    assert meta["csv"]["file"] == "empty.csv"
+    assert [c["name"] for c in meta["columns"]] == EXPECTED_COLUMNS
+    json.dumps(meta)  # JSON-ready
+
+
+def test_trajectory_metadata_matches_run_metadata(traj):
+    kw = dict(csv_rows=len(traj), csv_sha256="0" * 64, csv_name="x.csv")
+    a = tcsv.trajectory_metadata(traj, **kw)
+    b = tcsv.run_metadata(traj.params, traj.q[0], traj.qd[0], traj.info, **kw)
+    a.pop("created"), b.pop("created")
+    assert a == b
+    assert a["qd0"] == QD0
+
+
+def _replace_one_digit(path):
+    data = bytearray(path.read_bytes())
+    i = data.index(b"\n") + 3  # inside the first data row, a digit of t = 0 or after it
+    while not chr(data[i]).isdigit():
+        i += 1
+    data[i] = ord("7") if data[i] != ord("7") else ord("8")
+    path.write_bytes(bytes(data))
+
+
+def test_verify_reports_a_changed_value(traj, tmp_path):
+    path = traj.to_csv(tmp_path / "out.csv")
+    _replace_one_digit(path)
+    problems = tcsv.verify_trajectory_files(path)
+    assert len(problems) == 1 and "SHA-256" in problems[0], problems
+
+
+def test_verify_reports_a_missing_row(traj, tmp_path):
+    path = traj.to_csv(tmp_path / "out.csv")
+    lines = path.read_bytes().splitlines(keepends=True)
+    path.write_bytes(b"".join(lines[:-1]))
+    problems = tcsv.verify_trajectory_files(path)
+    assert any(f"{len(traj) - 1} data rows, the sidecar records {len(traj)}" in p for p in problems)
+    assert any("SHA-256" in p for p in problems)
+
+
+def test_verify_reports_a_missing_sidecar_and_a_missing_csv(traj, tmp_path):
+    path = traj.to_csv(tmp_path / "out.csv", metadata=False)
+    [problem] = tcsv.verify_trajectory_files(path)
+    assert "no sidecar" in problem and "out.json" in problem
+    problems = tcsv.verify_trajectory_files(tmp_path / "other.csv")
+    assert any("no such file" in p for p in problems)
+
+
+def test_verify_reports_a_sidecar_that_names_another_file(traj, tmp_path):
+    traj.to_csv(tmp_path / "a.csv")
+    os.rename(tmp_path / "a.csv", tmp_path / "b.csv")
+    os.rename(tmp_path / "a.json", tmp_path / "b.json")
+    [problem] = tcsv.verify_trajectory_files(tmp_path / "b.csv")
+    assert "'a.csv'" in problem and "'b.csv'" in problem
+
+
+def test_verify_reports_a_sidecar_without_checksum(traj, tmp_path):
+    path = traj.to_csv(tmp_path / "out.csv")
+    side = tmp_path / "out.json"
+    meta = json.loads(side.read_text())
+    del meta["csv"]
+    side.write_text(json.dumps(meta))
+    [problem] = tcsv.verify_trajectory_files(path)
+    assert "no CSV row count and SHA-256" in problem
+    side.write_text("{not json")
+    [problem] = tcsv.verify_trajectory_files(path)
+    assert "cannot read the sidecar" in problem
+
+
+def test_gzip_csv_pair(traj, tmp_path):
+    """out.csv.gz holds the same bytes compressed; its sidecar is out.json and hashes the plain bytes."""
+    path = traj.to_csv(tmp_path / "out.csv.gz")
+    assert sorted(os.listdir(tmp_path)) == ["out.csv.gz", "out.json"]
+    assert tcsv.sidecar_path(path) == tmp_path / "out.json"
+    plain = gzip.decompress(path.read_bytes())
+    assert plain == tcsv.csv_bytes(traj)
+    meta = json.loads((tmp_path / "out.json").read_text())
+    assert meta["csv"] == {
+        "file": "out.csv.gz",
+        "rows": len(traj),
+        "sha256": hashlib.sha256(plain).hexdigest(),
+    }
+    assert tcsv.verify_trajectory_files(path) == []
+    # the same content compressed differently still verifies; other content does not
+    path.write_bytes(gzip.compress(plain, compresslevel=1))
+    assert tcsv.verify_trajectory_files(path) == []
+    path.write_bytes(gzip.compress(plain[:-1] + b"5\n"))
+    [problem] = tcsv.verify_trajectory_files(path)
+    assert "SHA-256" in problem
+    path.write_bytes(gzip.compress(plain)[:-20])  # truncated
+    [problem] = tcsv.verify_trajectory_files(path)
+    assert "cannot read" in problem
+
+
+# --------------------------------------------------------------------------- rename order
+
+
+def _os_failing_replace(fail_on_call):
+    """A stand-in for the writer module's ``os`` whose n-th ``replace`` raises (a crash between renames)."""
+    calls = []
+
+    def replace(src, dst):
+        calls.append(dst)
+        if len(calls) == fail_on_call:
+            raise KeyboardInterrupt
+        return os.replace(src, dst)
+
+    proxy = types.SimpleNamespace(
+        **{name: getattr(os, name) for name in dir(os) if not name.startswith("__")}
+    )
+    proxy.replace = replace
+    return proxy, calls
+
+
+@pytest.mark.parametrize("existing", [False, True])
+def test_interrupted_between_the_two_renames_verify_reveals_it(traj, tmp_path, monkeypatch, existing):
+    """The CSV is renamed first, then the sidecar: stopped in between, the new CSV sits beside
+    the old sidecar (or none), and verify says they do not belong together."""
+    path = tmp_path / "out.csv"
+    side = tmp_path / "out.json"
+    if existing:
+        oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3).to_csv(path)
+        old_json = side.read_bytes()
+        assert tcsv.verify_trajectory_files(path) == []
+    proxy, calls = _os_failing_replace(2)
+    monkeypatch.setattr(tcsv, "os", proxy)
+    with pytest.raises(KeyboardInterrupt):
+        traj.to_csv(path)
+    monkeypatch.undo()
+    assert [Path(c).name for c in calls] == ["out.csv", "out.json"]
+    # the new CSV is in place, complete; no temporary file is left
+    assert path.read_bytes() == tcsv.csv_bytes(traj)
+    problems = tcsv.verify_trajectory_files(path)
+    if existing:
+        assert sorted(os.listdir(tmp_path)) == ["out.csv", "out.json"]
+        assert side.read_bytes() == old_json  # the old sidecar, untouched
+        assert any("SHA-256" in p for p in problems), problems
+        assert any(f"{len(traj)} data rows, the sidecar records 11" in p for p in problems), problems
+    else:
+        assert sorted(os.listdir(tmp_path)) == ["out.csv"]
+        assert len(problems) == 1 and "no sidecar" in problems[0], problems
+
+
+def test_no_metadata_removes_an_older_sidecar(traj, tmp_path):
+    path = tmp_path / "out.csv"
+    oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3).to_csv(path)
+    assert sorted(os.listdir(tmp_path)) == ["out.csv", "out.json"]
+    traj.to_csv(path, metadata=False)
+    assert sorted(os.listdir(tmp_path)) == ["out.csv"]
+    assert path.read_bytes() == tcsv.csv_bytes(traj)
+
+
+def test_no_metadata_removes_the_old_sidecar_before_the_new_csv_is_renamed(traj, tmp_path, monkeypatch):
+    path = tmp_path / "out.csv"
+    oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3).to_csv(path)
+    old_csv = path.read_bytes()
+    proxy, calls = _os_failing_replace(1)  # stop at the CSV's rename
+    monkeypatch.setattr(tcsv, "os", proxy)
+    with pytest.raises(KeyboardInterrupt):
+        traj.to_csv(path, metadata=False)
+    monkeypatch.undo()
+    assert sorted(os.listdir(tmp_path)) == ["out.csv"]  # no temporary file, the sidecar already gone
+    assert path.read_bytes() == old_csv

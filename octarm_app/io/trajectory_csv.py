@@ -1,25 +1,45 @@
 """The trajectory CSV format and its JSON sidecar (README, "CSV format").
 
 One header row of plain column names, then one row per sample, every number
-written with 17 significant digits so that float64 values round-trip exactly.
-Both files are written to a temporary file in the target folder and renamed
-into place, so an interrupted write never leaves a partial file under the
-requested name.
+written with 17 significant digits (``%.17g``) so that float64 values
+round-trip exactly; ``\\n`` line ends. The bytes are exactly those of
+``np.savetxt(f, table, fmt="%.17g", delimiter=",", header=",".join(COLUMNS),
+comments="")``, produced about ten times faster and in chunks, so a long
+trajectory streams to a file (plain, gzip or a zip entry) in bounded memory.
+
+The sidecar (``out.csv`` -> ``out.json``; ``out.csv.gz`` -> ``out.json`` too)
+records how the run was made and, under ``"csv"``, the CSV's file name, its
+number of data rows and the SHA-256 of its uncompressed bytes (header
+included). `write_trajectory` writes both files to temporary files in the
+target folder, then renames the CSV into place, then the sidecar: an
+interruption never leaves a partial file under either name, and if it falls
+between the two renames the new CSV sits beside an older sidecar whose
+checksum does not match it, which `verify_trajectory_files` (and
+``octarm-app verify``) reports.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import gzip
+import hashlib
 import io
 import json
 import os
 import tempfile
+import zlib
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 
+# No import cycle: octarm_app/__init__ never imports this module, so the
+# package (and its __version__) is complete before this line runs.
+from .. import __version__
+
 if TYPE_CHECKING:
+    from ..params import ArmParams
     from ..simulate import Trajectory
 
 FORMAT_VERSION = 1
@@ -46,6 +66,79 @@ UNITS = dict(
     potential_energy="J",
 )
 
+CHUNK_ROWS = 8192  # rows formatted at a time when streaming (about 4 MB of text)
+_READ_BLOCK = 1 << 20  # [bytes] read at a time when verifying
+_ROW_FORMAT = ",".join(["%.17g"] * len(COLUMNS)) + "\n"
+_HEADER = (",".join(COLUMNS) + "\n").encode("ascii")
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def csv_header() -> bytes:
+    """The header line (column names joined by commas) with its line end."""
+    return _HEADER
+
+
+def format_rows(table: np.ndarray) -> bytes:
+    """The data rows of a (n, len(COLUMNS)) float64 table, as the CSV holds them."""
+    table = np.asarray(table)
+    if table.ndim != 2 or table.shape[1] != len(COLUMNS):
+        raise ValueError(f"table must have shape (n, {len(COLUMNS)}), got {table.shape}")
+    if table.dtype.kind not in "fiub":
+        raise ValueError(f"table must hold real numbers, got dtype {table.dtype}")
+    # `tolist` of float64 gives Python floats, which "%.17g" formats exactly as
+    # np.savetxt's np.float64 values (other real dtypes: as savetxt, via float()).
+    table = table.astype(np.float64, copy=False)
+    return "".join(map(_ROW_FORMAT.__mod__, map(tuple, table.tolist()))).encode("ascii")
+
+
+class CsvDigest:
+    """SHA-256 and data-row count of a CSV's bytes, fed in order with `update`.
+
+    The first line is the header; ``rows`` counts the complete lines after it
+    (a last line without its line end is not counted).
+    """
+
+    def __init__(self) -> None:
+        self._sha = hashlib.sha256()
+        self._line_ends = 0
+        self.size = 0  # bytes fed
+
+    def update(self, data: bytes) -> None:
+        self._sha.update(data)
+        self._line_ends += data.count(b"\n")
+        self.size += len(data)
+
+    @property
+    def rows(self) -> int:
+        return max(self._line_ends - 1, 0)
+
+    def hexdigest(self) -> str:
+        return self._sha.hexdigest()
+
+
+def write_csv_stream(chunks: Iterable[np.ndarray], out: BinaryIO) -> tuple[int, str]:
+    """Write the header and every chunk's rows to the binary file ``out``.
+
+    ``out`` may be any writable binary file (e.g. a `gzip.GzipFile` or a
+    `zipfile.ZipFile.open(name, "w")` entry); it is neither flushed nor closed.
+    Returns (data rows written, SHA-256 hex digest of the uncompressed bytes
+    written, header included). Memory is bounded by one chunk.
+    """
+    digest = CsvDigest()
+    for data in _csv_pieces(chunks):
+        out.write(data)
+        digest.update(data)
+    return digest.rows, digest.hexdigest()
+
+
+def _csv_pieces(chunks: Iterable[np.ndarray]) -> Iterator[bytes]:
+    yield csv_header()
+    for chunk in chunks:
+        if len(chunk):
+            yield format_rows(chunk)
+
 
 def trajectory_table(traj: Trajectory) -> np.ndarray:
     """The CSV's numbers as an (n, len(COLUMNS)) array."""
@@ -54,35 +147,80 @@ def trajectory_table(traj: Trajectory) -> np.ndarray:
     )
 
 
+def trajectory_chunks(traj: Trajectory, rows: int = CHUNK_ROWS) -> Iterator[np.ndarray]:
+    """The rows of `trajectory_table`, ``rows`` at a time (without building the whole table)."""
+    columns = (traj.t, traj.q, traj.qd, traj.tau, traj.tip, traj.kinetic_energy, traj.potential_energy)
+    for a in range(0, len(traj), rows):
+        yield np.column_stack([c[a : a + rows] for c in columns]).astype(np.float64, copy=False)
+
+
 def csv_bytes(traj: Trajectory) -> bytes:
     """The whole CSV file as bytes (what the browser download sends)."""
-    buf = io.StringIO()
-    np.savetxt(buf, trajectory_table(traj), fmt="%.17g", delimiter=",", header=",".join(COLUMNS), comments="")
-    return buf.getvalue().encode()
+    buf = io.BytesIO()
+    write_csv_stream(trajectory_chunks(traj), buf)
+    return buf.getvalue()
 
 
-def run_metadata(traj: Trajectory) -> dict:
-    """What the sidecar JSON records: enough to reproduce the run."""
-    from .. import __version__
+# --------------------------------------------------------------------------- sidecar
 
+
+def run_metadata(
+    params: ArmParams | dict,
+    q0: Any,
+    qd0: Any,
+    info: dict,
+    *,
+    csv_rows: int,
+    csv_sha256: str,
+    csv_name: str,
+) -> dict:
+    """What the sidecar JSON records: enough to reproduce the run, and what the CSV holds.
+
+    params: the run's `ArmParams` (or its ``to_dict()``); q0, qd0: the first
+    sample's state (None when there are no rows); info: the `Trajectory.info`
+    of the run; csv_rows, csv_sha256, csv_name: what `write_csv_stream`
+    returned and the CSV's file name (without folder).
+    """
     return {
         "format": "octarm_app trajectory",
         "format_version": FORMAT_VERSION,
         "package_version": __version__,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "params": traj.params.to_dict(),
-        "q0": traj.q[0].tolist() if len(traj) else None,
-        "qd0": traj.qd[0].tolist() if len(traj) else None,
-        "integrator": {k: v for k, v in traj.info.items() if k != "schedule"},
-        "schedule": traj.info.get("schedule"),
-        "samples": len(traj),
+        "params": params.to_dict() if hasattr(params, "to_dict") else dict(params),
+        "q0": None if q0 is None else np.asarray(q0, dtype=float).tolist(),
+        "qd0": None if qd0 is None else np.asarray(qd0, dtype=float).tolist(),
+        "integrator": {k: v for k, v in info.items() if k != "schedule"},
+        "schedule": info.get("schedule"),
+        "samples": int(csv_rows),
         "columns": [{"name": c, "unit": UNITS[c]} for c in COLUMNS],
+        "csv": {"file": str(csv_name), "rows": int(csv_rows), "sha256": str(csv_sha256)},
     }
 
 
+def trajectory_metadata(traj: Trajectory, *, csv_rows: int, csv_sha256: str, csv_name: str) -> dict:
+    """`run_metadata` for a `Trajectory` (its params, first state and info)."""
+    first = len(traj) > 0
+    return run_metadata(
+        traj.params,
+        traj.q[0] if first else None,
+        traj.qd[0] if first else None,
+        traj.info,
+        csv_rows=csv_rows,
+        csv_sha256=csv_sha256,
+        csv_name=csv_name,
+    )
+
+
 def sidecar_path(csv_path: str | Path) -> Path:
-    """out.csv -> out.json (next to it)."""
-    return Path(csv_path).with_suffix(".json")
+    """out.csv -> out.json, and out.csv.gz -> out.json (next to it)."""
+    path = Path(csv_path)
+    name = path.name
+    if name.lower().endswith(".csv.gz"):
+        return path.with_name(name[: -len(".csv.gz")] + ".json")
+    return path.with_suffix(".json")
+
+
+# --------------------------------------------------------------------------- atomic files
 
 
 def _umask() -> int:
@@ -91,30 +229,49 @@ def _umask() -> int:
     return mask
 
 
+def _is_gzip_name(path: Path) -> bool:
+    return path.name.lower().endswith(".gz")
+
+
+class _TempFile:
+    """A temporary file beside ``path`` with the usual mode, fsync'ed when done; unlinked on failure."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        fd, self.name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+        self.file = os.fdopen(fd, "wb")
+
+    def finish(self) -> None:
+        os.fchmod(self.file.fileno(), 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
+        self.file.flush()
+        os.fsync(self.file.fileno())
+        self.file.close()
+
+    def discard(self) -> None:
+        self.file.close()
+        try:
+            os.unlink(self.name)
+        except FileNotFoundError:  # already renamed into place
+            pass
+
+
 def atomic_write_files(files: dict[Path, bytes]) -> None:
     """Write several files so that an interruption leaves none of them half-written.
 
     Every file goes to a temporary file in its target folder first; only when
     all are complete are they renamed into place, in the order given.
     """
-    temps: list[tuple[str, Path]] = []
+    temps: list[_TempFile] = []
     try:
         for path, data in files.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-            temps.append((tmp, path))
-            with os.fdopen(fd, "wb") as f:
-                os.fchmod(f.fileno(), 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-        for tmp, path in temps:
-            os.replace(tmp, path)
+            temps.append(_TempFile(Path(path)))
+            temps[-1].file.write(data)
+            temps[-1].finish()
+        for temp in temps:
+            os.replace(temp.name, temp.path)
     except BaseException:
-        for tmp, _ in temps:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:  # already renamed into place
-                pass
+        for temp in temps:
+            temp.discard()
         raise
 
 
@@ -128,15 +285,47 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 def write_trajectory(traj: Trajectory, path: str | Path, metadata: bool = True) -> Path:
     """Write the CSV and (unless metadata is False) its sidecar JSON; returns the CSV path.
 
-    Both are complete on disk before either replaces an existing file, so an
-    interrupted write leaves the previous pair (or nothing) in place.
+    A path ending in ``.gz`` is written gzip-compressed. The CSV streams to a
+    temporary file (memory bounded by one chunk of rows), the sidecar, which
+    records the CSV's row count and SHA-256, to another; only then is the CSV
+    renamed into place, then the sidecar. With metadata=False an existing
+    sidecar beside ``path`` is removed before the CSV is renamed, so no older
+    sidecar is ever left describing a newer CSV.
     """
     path = Path(path)
-    files = {path: csv_bytes(traj)}
-    if metadata:
-        files[sidecar_path(path)] = json.dumps(run_metadata(traj), indent=2).encode()
-    atomic_write_files(files)
+    side = sidecar_path(path)
+    temps: list[_TempFile] = []
+    try:
+        csv_temp = _TempFile(path)
+        temps.append(csv_temp)
+        if _is_gzip_name(path):
+            # mtime=0 and no file name in the gzip header: the same rows give the same bytes.
+            with gzip.GzipFile(filename="", mode="wb", fileobj=csv_temp.file, mtime=0) as gz:
+                rows, sha = write_csv_stream(trajectory_chunks(traj), gz)
+        else:
+            rows, sha = write_csv_stream(trajectory_chunks(traj), csv_temp.file)
+        csv_temp.finish()
+        if metadata:
+            meta = trajectory_metadata(traj, csv_rows=rows, csv_sha256=sha, csv_name=path.name)
+            side_temp = _TempFile(side)
+            temps.append(side_temp)
+            side_temp.file.write(json.dumps(meta, indent=2).encode())
+            side_temp.finish()
+        else:
+            try:
+                os.unlink(side)
+            except FileNotFoundError:
+                pass
+        for temp in temps:
+            os.replace(temp.name, temp.path)
+    except BaseException:
+        for temp in temps:
+            temp.discard()
+        raise
     return path
+
+
+# --------------------------------------------------------------------------- reading
 
 
 def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
@@ -144,3 +333,58 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
     data = np.genfromtxt(path, delimiter=",", names=True)
     data = np.atleast_1d(data)
     return {name: np.asarray(data[name], dtype=float) for name in data.dtype.names}
+
+
+def csv_file_digest(csv_path: str | Path) -> CsvDigest:
+    """Row count and SHA-256 of a CSV file's bytes (decompressed first if it is gzip)."""
+    digest = CsvDigest()
+    with open(csv_path, "rb") as raw:
+        compressed = raw.read(2) == b"\x1f\x8b"
+        raw.seek(0)
+        f = gzip.GzipFile(fileobj=raw, mode="rb") if compressed else raw
+        while block := f.read(_READ_BLOCK):
+            digest.update(block)
+    return digest
+
+
+def verify_trajectory_files(csv_path: str | Path) -> list[str]:
+    """The problems of a CSV and its sidecar (`sidecar_path`) as a pair; empty if they agree.
+
+    Reported: a missing or unreadable CSV or sidecar, a sidecar without the
+    "csv" entry (written before this check existed), a sidecar that names
+    another file, and a row count or SHA-256 (of the uncompressed bytes, so
+    ``out.csv.gz`` is checked by its content) that differs from the sidecar's.
+    """
+    path = Path(csv_path)
+    side = sidecar_path(path)
+    problems: list[str] = []
+    try:
+        meta = json.loads(side.read_bytes())
+    except FileNotFoundError:
+        problems.append(f"{side}: no sidecar (expected next to {path.name})")
+        meta = None
+    except (OSError, ValueError) as exc:
+        problems.append(f"{side}: cannot read the sidecar: {exc}")
+        meta = None
+    entry = meta.get("csv") if isinstance(meta, dict) else None
+    if meta is not None and not (isinstance(entry, dict) and {"file", "rows", "sha256"} <= entry.keys()):
+        problems.append(f"{side}: records no CSV row count and SHA-256 (an older format?)")
+        entry = None
+    if entry is not None and entry["file"] != path.name:
+        problems.append(f"{side}: describes {entry['file']!r}, not {path.name!r}")
+    try:
+        digest = csv_file_digest(path)
+    except FileNotFoundError:
+        problems.append(f"{path}: no such file")
+        return problems
+    except (OSError, EOFError, zlib.error) as exc:  # gzip.BadGzipFile is an OSError
+        problems.append(f"{path}: cannot read: {exc}")
+        return problems
+    if entry is not None:
+        if digest.rows != entry["rows"]:
+            problems.append(f"{path}: {digest.rows} data rows, the sidecar records {entry['rows']}")
+        if digest.hexdigest() != entry["sha256"]:
+            problems.append(
+                f"{path}: SHA-256 {digest.hexdigest()} differs from the sidecar's {entry['sha256']}"
+            )
+    return problems
