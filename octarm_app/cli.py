@@ -1,19 +1,26 @@
 """The ``octarm-app`` command: serve the browser app, list presets, run scenarios headless.
 
-    octarm-app [--host H] [--port P] [--preset NAME]     serve the browser app (same as `serve`)
-    octarm-app serve [--host H] [--port P] [--preset NAME]
+    octarm-app [--host H] [--port P] [--preset NAME] [--paused]   serve the browser app (= `serve`)
+    octarm-app serve [--host H] [--port P] [--preset NAME] [--paused]
     octarm-app presets                                   list the shipped presets
     octarm-app simulate PRESET_OR_PATH -o out.csv [--t-end T] [--dt DT] [--method M]
     octarm-app check PRESET_OR_PATH [--t-end T] [--dt DT] [--method M]
+    octarm-app verify OUT.csv                            check a CSV against its .json sidecar
 
-Exit codes: 0 success, 1 a simulation stopped early or a check failed, 2 bad
-input (unknown preset, bad preset file, bad option), 130 interrupted (Ctrl-C).
+Exit codes: 0 success, 1 a simulation stopped early, a check failed or a CSV
+does not match its sidecar, 2 bad input (unknown preset, bad preset file, bad
+option), 130 interrupted by SIGINT (Ctrl-C), 143 stopped by SIGTERM (e.g.
+``kill``, ``docker stop``). `simulate` and `check` handle both signals the same
+way: the run stops between chunks, no partial CSV is left, a one-line message
+says so. A signal that arrives while the files are being written is held back
+until they are complete (the exit code still says it came).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import math
 import os
 import signal
@@ -23,9 +30,11 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from .io.presets import DEFAULT_PRESET, METHODS, Preset, PresetError, load_preset, preset_names
+from .io.trajectory_csv import sidecar_path
 
 PROG = "octarm-app"
-EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM (the shells' convention)
 PROGRESS_DELAY = 1.0  # [s] wall time before a progress bar appears
 LARGE_CSV = 200_000  # samples: say so before writing a CSV this long (a few seconds)
 
@@ -36,6 +45,10 @@ MAX_ENERGY_ERROR = 1e-3
 
 class UsageError(Exception):
     """Bad input: print the message and exit with code 2."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that it takes the same clean path."""
 
 
 def _error(message: str) -> None:
@@ -74,6 +87,12 @@ def _add_serve_options(p: argparse.ArgumentParser, suppress: bool) -> None:
         "--preset",
         default=default(DEFAULT_PRESET),
         help=f"preset name or .toml path to start with (default {DEFAULT_PRESET})",
+    )
+    p.add_argument(
+        "--paused",
+        action="store_true",
+        default=default(False),
+        help="start with the simulation paused (default: it starts playing)",
     )
 
 
@@ -140,6 +159,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=MAX_ENERGY_ERROR,
         help=f"largest relative energy balance error that passes (default {MAX_ENERGY_ERROR:g})",
     )
+
+    p = sub.add_parser(
+        "verify",
+        help="check that a trajectory CSV and its .json sidecar belong together",
+        description=(
+            "Check that a trajectory CSV and its .json sidecar (out.csv -> out.json; "
+            "out.csv.gz -> out.json) belong together: the sidecar names the file and records "
+            "its number of data rows and the SHA-256 of its (uncompressed) bytes. Exit code 0 "
+            "if they match, 1 otherwise."
+        ),
+    )
+    p.add_argument("csv", type=Path, metavar="OUT.csv", help="the CSV file (.csv or .csv.gz)")
     return parser
 
 
@@ -202,19 +233,38 @@ def _run(preset: Preset, args: argparse.Namespace):
         progress.close()
 
 
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated
+
+
 @contextlib.contextmanager
-def _sigint_deferred() -> Iterator[list]:
-    """Hold back Ctrl-C while the files are written; yields a list that records it."""
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises `Terminated` (a KeyboardInterrupt) as Ctrl-C would."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[list]:
+    """Hold back SIGINT and SIGTERM while the files are written; yields a list of those that came."""
     caught: list = []
     if threading.current_thread() is not threading.main_thread():
         yield caught
         return
-    previous = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in previous:
+        signal.signal(sig, lambda signum, frame: caught.append(signum))
     try:
         yield caught
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 # --------------------------------------------------------------------------- commands
@@ -228,7 +278,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"{PROG}: the browser app is not available: {exc}", file=sys.stderr)
         return EXIT_FAIL
     try:
-        serve(host=args.host, port=args.port, preset=args.preset)
+        serve(host=args.host, port=args.port, preset=args.preset, paused=args.paused)
     except KeyboardInterrupt:
         print(f"{PROG}: stopped", file=sys.stderr)
     return EXIT_OK
@@ -271,18 +321,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             return EXIT_FAIL
     if len(traj) > LARGE_CSV and not args.no_progress:
         print(f"writing {len(traj)} samples to {out} ...", file=sys.stderr)
-    with _sigint_deferred() as caught:
+    with _signals_deferred() as caught:
         try:
             traj.to_csv(out, metadata=not args.no_metadata)
         except OSError as exc:
             _error(f"{out}: cannot write: {exc.strerror or exc}")
             return EXIT_FAIL
-    what = f"{out}" + ("" if args.no_metadata else f" and {out.with_suffix('.json')}")
+    what = f"{out}" + ("" if args.no_metadata else f" and {sidecar_path(out)}")
     part = " (partial)" if failure is not None else ""
     print(f"wrote {what}{part}: {len(traj)} samples, t = 0 .. {traj.t[-1]:.6g} s")
     if caught:
-        print(f"{PROG}: interrupted after the run; the files were written completely", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        how = "terminated" if signal.SIGTERM in caught else "interrupted"
+        print(f"{PROG}: {how} after the run; the files were written completely", file=sys.stderr)
+        return EXIT_TERMINATED if signal.SIGTERM in caught else EXIT_INTERRUPTED
     return EXIT_FAIL if failure is not None else EXIT_OK
 
 
@@ -327,7 +378,30 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK if passed else EXIT_FAIL
 
 
-COMMANDS = {"serve": cmd_serve, "presets": cmd_presets, "simulate": cmd_simulate, "check": cmd_check}
+def cmd_verify(args: argparse.Namespace) -> int:
+    from .io.trajectory_csv import verify_trajectory_files
+
+    path: Path = args.csv
+    problems = verify_trajectory_files(path)
+    if problems:
+        for problem in problems:
+            print(f"{PROG}: {' '.join(problem.split())}")
+        return EXIT_FAIL
+    side = sidecar_path(path)
+    entry = json.loads(side.read_bytes())["csv"]  # verified just now: it matches the file
+    print(f"ok: {path} matches {side}: {entry['rows']} data rows, sha256 {entry['sha256']}")
+    return EXIT_OK
+
+
+COMMANDS = {
+    "serve": cmd_serve,
+    "presets": cmd_presets,
+    "simulate": cmd_simulate,
+    "check": cmd_check,
+    "verify": cmd_verify,
+}
+# Commands during which SIGTERM is handled like Ctrl-C (`serve` handles it itself).
+SIGTERM_AS_INTERRUPT = ("simulate", "check")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -338,17 +412,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version, or a usage error (argparse printed it)
         return exc.code if isinstance(exc.code, int) else (EXIT_OK if exc.code is None else EXIT_USAGE)
     command = COMMANDS[args.command or "serve"]
+    guard = _sigterm_as_interrupt() if args.command in SIGTERM_AS_INTERRUPT else contextlib.nullcontext()
     try:
-        return command(args)
+        with guard:
+            return command(args)
     except UsageError as exc:
         _error(exc)
         return EXIT_USAGE
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        how = "terminated" if isinstance(exc, Terminated) else "interrupted"
         if args.command == "simulate":
-            print(f"{PROG}: interrupted; no CSV written", file=sys.stderr)
+            print(f"{PROG}: {how}; no CSV written", file=sys.stderr)
         else:
-            print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+            print(f"{PROG}: {how}", file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
     except BrokenPipeError:  # e.g. `octarm-app presets | head -1`
         with contextlib.suppress(OSError):  # no error at interpreter exit when stdout is flushed
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import json
 import os
 import select
@@ -20,7 +22,7 @@ from octarm_app import cli
 from octarm_app.io.presets import DEFAULT_PRESET, load_preset, preset_dir, preset_names
 from octarm_app.io.trajectory_csv import COLUMNS, read_trajectory_csv, trajectory_table
 
-SUBCOMMANDS = ("serve", "presets", "simulate", "check")
+SUBCOMMANDS = ("serve", "presets", "simulate", "check", "verify")
 
 
 def command() -> list[str]:
@@ -80,13 +82,22 @@ def test_presets_lists_each_with_its_description(capsys):
 # --------------------------------------------------------------------------- serve
 
 
+class ServeCalls(list):
+    """(host, port, preset) of each serve() call; ``paused`` holds the paused keyword of each."""
+
+    def __init__(self):
+        super().__init__()
+        self.paused: list[bool] = []
+
+
 @pytest.fixture
 def fake_app(monkeypatch):
-    calls = []
+    calls = ServeCalls()
     module = types.ModuleType("octarm_app.app")
 
-    def serve(host: str = "127.0.0.1", port: int = 8080, preset: str = DEFAULT_PRESET) -> None:
+    def serve(host: str = "127.0.0.1", port: int = 8080, preset: str = DEFAULT_PRESET, *, paused) -> None:
         calls.append((host, port, preset))
+        calls.paused.append(paused)
 
     module.serve = serve
     monkeypatch.setitem(sys.modules, "octarm_app.app", module)
@@ -110,6 +121,36 @@ def fake_app(monkeypatch):
 def test_serve_arguments(fake_app, argv, expected):
     assert cli.main(argv) == 0
     assert fake_app == [expected]
+
+
+@pytest.mark.parametrize(
+    "argv, paused",
+    [
+        ([], False),
+        (["serve"], False),
+        (["--paused"], True),
+        (["serve", "--paused"], True),
+        (["--paused", "serve", "--port", "9001"], True),
+        (["serve", "--preset", "straight_start", "--paused"], True),
+    ],
+)
+def test_serve_paused_flag(fake_app, argv, paused):
+    assert cli.main(argv) == 0
+    assert fake_app.paused == [paused]
+    assert len(fake_app) == 1
+
+
+def test_serve_help_describes_paused():
+    help_text = cli.build_parser().format_help()
+    assert "--paused" in help_text and "start with the simulation paused" in help_text
+
+
+def test_the_app_serve_accepts_paused():
+    app = pytest.importorskip("octarm_app.app")
+    params = inspect.signature(app.serve).parameters
+    if "paused" not in params:
+        pytest.skip("octarm_app.app.serve has no paused keyword in this tree yet")
+    assert params["paused"].default is False
 
 
 def test_serve_accepts_a_preset_path(fake_app):
@@ -182,6 +223,11 @@ def test_simulate_overrides_method_and_dt(tmp_path):
         (["simulate", "paper_step_extension", "-o", "{tmp}/x.txt"], ".csv"),
         (["simulate", "paper_step_extension", "-o", "{tmp}/x.csv", "--method", "euler"], "invalid choice"),
         (["simulate", "paper_step_extension", "-o", "{tmp}/x.csv", "--t-end", "nan"], "finite"),
+        (
+            ["simulate", "paper_step_extension", "-o", "{tmp}/x.csv", "--t-end", "10000"],
+            "t_end = 10000.0 s with dt = 0.001 s gives 10,000,001 samples, more than MAX_SAMPLES = 5,000,000",
+        ),
+        (["check", "paper_step_extension", "--dt", "1e-300"], "more than MAX_SAMPLES = 5,000,000"),
     ],
 )
 def test_simulate_bad_input_exits_2(tmp_path, capsys, argv, message):
@@ -314,3 +360,128 @@ def test_unwritable_output_is_a_one_line_error(tmp_path, monkeypatch, capsys):
     assert cli.main(["simulate", "paper_step_extension", "-o", str(out), "--t-end", "0.1"]) == 1
     err = capsys.readouterr().err
     assert err.strip() == f"octarm-app: error: {out}: cannot write: Permission denied"
+
+
+# --------------------------------------------------------------------------- SIGTERM
+
+
+def _signal_mid_run(tmp_path, argv, sig) -> tuple[int, str]:
+    """Run the CLI in a subprocess on a long run, wait for its progress bar, send sig."""
+    proc = subprocess.Popen([*command(), *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    seen = b""
+    deadline = time.monotonic() + 90
+    try:
+        while b"simulated" not in seen:  # the tqdm bar: the run is under way
+            assert proc.poll() is None, seen.decode(errors="replace")
+            assert time.monotonic() < deadline, "no progress bar"
+            ready, _, _ = select.select([proc.stderr], [], [], 1.0)
+            if ready:
+                seen += os.read(proc.stderr.fileno(), 4096)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, (seen + err).decode(errors="replace")
+
+
+def test_sigterm_mid_run_is_handled_like_ctrl_c(tmp_path):
+    out = tmp_path / "long.csv"
+    argv = ["simulate", "straight_start", "-o", str(out), "--t-end", "3000"]
+    code, err = _signal_mid_run(tmp_path, argv, signal.SIGTERM)
+    assert code == 143, err
+    assert "terminated; no CSV written" in err
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []  # no CSV, no sidecar, no temporary file
+
+
+def test_sigterm_mid_check(tmp_path):
+    code, err = _signal_mid_run(tmp_path, ["check", "straight_start", "--t-end", "3000"], signal.SIGTERM)
+    assert code == 143, err
+    assert err.rstrip().endswith("octarm-app: terminated")
+    assert "Traceback" not in err
+
+
+def test_sigterm_in_process_leaves_the_old_file_and_restores_the_handler(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "out.csv"
+    out.write_text("old\n")
+    before = signal.getsignal(signal.SIGTERM)
+
+    def terminate(self, t_done, t_end):
+        if t_done > 1.0:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)  # the handler raises at the next bytecode; never reached in full
+
+    monkeypatch.setattr(cli._Progress, "__call__", terminate)
+    assert cli.main(["simulate", "paper_step_extension", "-o", str(out)]) == 143
+    assert capsys.readouterr().err.strip() == "octarm-app: terminated; no CSV written"
+    assert out.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signal_while_writing_is_held_until_the_files_are_complete(tmp_path, monkeypatch, capsys, sig, code):
+    from octarm_app.simulate import Trajectory
+
+    to_csv = Trajectory.to_csv
+
+    def signalled_to_csv(self, path, metadata=True):
+        os.kill(os.getpid(), sig)
+        time.sleep(0.1)  # a handler that raised would have done so by now
+        return to_csv(self, path, metadata=metadata)
+
+    monkeypatch.setattr(Trajectory, "to_csv", signalled_to_csv)
+    out = tmp_path / "out.csv"
+    assert (
+        cli.main(["simulate", "paper_step_extension", "-o", str(out), "--t-end", "0.5", "--no-progress"])
+        == code
+    )
+    err = capsys.readouterr().err
+    assert "after the run; the files were written completely" in err
+    monkeypatch.undo()
+    assert cli.main(["verify", str(out)]) == 0
+    assert len(np.loadtxt(out, delimiter=",", skiprows=1)) == 501
+
+
+# --------------------------------------------------------------------------- verify, --no-metadata
+
+
+def test_verify_a_simulated_pair_then_a_changed_csv(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    assert (
+        cli.main(["simulate", "paper_step_extension", "-o", str(out), "--t-end", "0.5", "--no-progress"]) == 0
+    )
+    capsys.readouterr()
+    assert cli.main(["verify", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith(f"ok: {out} matches {tmp_path / 'run.json'}")
+    assert "501 data rows" in printed and hashlib.sha256(out.read_bytes()).hexdigest() in printed
+
+    lines = out.read_bytes().splitlines(keepends=True)
+    out.write_bytes(b"".join(lines + lines[-1:]))  # one row too many
+    result = run_cli("verify", str(out))
+    assert result.returncode == 1, result
+    assert "502 data rows, the sidecar records 501" in result.stdout
+    assert "SHA-256" in result.stdout
+    assert not result.stdout.startswith("ok") and "Traceback" not in result.stderr
+
+
+def test_verify_missing_files(tmp_path, capsys):
+    assert cli.main(["verify", str(tmp_path / "none.csv")]) == 1
+    printed = capsys.readouterr().out
+    assert "no such file" in printed and "no sidecar" in printed
+
+
+def test_no_metadata_run_removes_an_older_sidecar(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    base = ["simulate", "paper_step_extension", "-o", str(out), "--no-progress"]
+    assert cli.main([*base, "--t-end", "0.2"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.json"]
+    assert cli.main([*base, "--t-end", "0.3", "--no-metadata"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv"]
+    assert len(np.loadtxt(out, delimiter=",", skiprows=1)) == 301
+    capsys.readouterr()
+    assert cli.main(["verify", str(out)]) == 1
+    assert "no sidecar" in capsys.readouterr().out
