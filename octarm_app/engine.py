@@ -200,6 +200,7 @@ class SimEngine:
         self._out_y = np.empty((MAX_STEPS_PER_TICK + 1, ki.N_STATE))
         self._out_tau = np.empty((MAX_STEPS_PER_TICK + 1, 6))
         self._stats = np.zeros(3, dtype=np.int64)
+        self._last = np.empty(ki.N_STATE + 1)  # [t, y] of the integrator's last accepted step
         self._load(preset)
 
     # ---- public API (any thread) -------------------------------------------------
@@ -252,7 +253,7 @@ class SimEngine:
     def snapshot(self) -> Snapshot:
         with self._lock:
             return Snapshot(
-                t=self._step * PHYSICS_DT,
+                t=self._step * PHYSICS_DT if self._partial_t is None else self._partial_t,
                 q=self._y[:6].copy(),
                 qd=self._y[6:].copy(),
                 tau=self._current_tau(),
@@ -364,6 +365,7 @@ class SimEngine:
     def _reset_state(self) -> None:
         self._y = np.concatenate([self._preset.q0, self._preset.qd0]).astype(float)
         self._step = 0
+        self._partial_t: float | None = None  # [s] time of a state between two samples, if any
         self._failure = None
         self._events: deque[dict] = deque(maxlen=MAX_EVENTS)
         self._param_log: deque[tuple[float, ArmParams]] = deque([(0.0, self._params)], maxlen=MAX_EVENTS)
@@ -452,9 +454,7 @@ class SimEngine:
                 self._running = False
                 remaining = max(1, round(seconds / PHYSICS_DT))
                 while remaining > 0 and self._failure is None:
-                    n = min(remaining, MAX_STEPS_PER_TICK)
-                    self._integrate(n)
-                    remaining -= n
+                    remaining -= self._integrate(min(remaining, MAX_STEPS_PER_TICK))
             case Reset():
                 self._running = False
                 self._reset_state()
@@ -533,13 +533,19 @@ class SimEngine:
             return 0
         return min(int(target - self._step), MAX_STEPS_PER_TICK)
 
-    def _integrate(self, n: int) -> None:
-        """Advance n physics samples, record, and pause with a message on failure."""
+    def _integrate(self, n: int) -> int:
+        """Advance up to n physics samples, record, and pause with a message on failure.
+
+        Returns the samples advanced: fewer than n when the tick's step budget
+        ran out in a stiff stretch (the next call carries on) or on a failure.
+        """
         if n <= 0:
-            return
+            return 0
         n = min(n, MAX_STEPS_PER_TICK)
         grid = self._grid[: n + 1]
         grid[:] = (self._step + np.arange(n + 1)) * PHYSICS_DT
+        if self._partial_t is not None:  # the last tick stopped between two samples
+            grid[0] = self._partial_t
         out_y = self._out_y[: n + 1]
         out_tau = self._out_tau[: n + 1]
         table, breaks = self._input_table()
@@ -547,7 +553,7 @@ class SimEngine:
         started = time.perf_counter()
         written, status = ki.dp54_advance(
             self._y, grid, breaks, self._pvec, table, LIVE_RTOL, LIVE_ATOL,
-            self._step_size, h_min, ki_max_steps(n), out_y, out_tau, self._stats,
+            self._step_size, h_min, ki_max_steps(n), out_y, out_tau, self._stats, self._last,
         )  # fmt: skip
         elapsed = time.perf_counter() - started
         self._seconds_per_sample = 0.8 * self._seconds_per_sample + 0.2 * elapsed / max(written - 1, 1)
@@ -558,16 +564,25 @@ class SimEngine:
             self._steps_rejected += int(self._stats[1])
             self._step = first + written - 1
             self._y = out_y[written - 1].copy()
+            self._partial_t = None
+            if status == layout.STATUS_STEP_BUDGET and self._last[0] > grid[written - 1]:
+                # A stiff stretch used the tick's step budget between two samples: keep the
+                # state reached, so the next tick carries on from it instead of starting over.
+                self._partial_t = float(self._last[0])
+                self._y = self._last[1:].copy()
             if keep:
                 self._record(grid[keep], out_y[keep], out_tau[keep])
             now = time.monotonic()
             self._rtf_window.append((now, self._step * PHYSICS_DT))
             while self._rtf_window and now - self._rtf_window[0][0] > RTF_WINDOW_SECONDS:
                 self._rtf_window.popleft()
+        if status == layout.STATUS_STEP_BUDGET and (written > 1 or self._partial_t is not None):
+            return written - 1  # progress was made; the next call carries on
         if status != layout.STATUS_OK:
             # The state after the last valid sample is not kept; the samples are.
             t_fail = (first + written) * PHYSICS_DT
             self._fail(describe_status(status, t_fail, self._y, self._params))
+        return written - 1
 
     def _record(self, t: np.ndarray, y: np.ndarray, tau: np.ndarray) -> None:
         rows = np.empty((t.shape[0], N_COLUMNS))
@@ -622,8 +637,8 @@ class SimEngine:
 
 
 def ki_max_steps(samples: int) -> int:
-    """Step budget of one tick: generous (a stiff corner needs ~50 steps per 1 ms sample)."""
-    return 1000 + 1000 * samples
+    """Step budget of one tick; a tick that spends it ends early and the next one carries on."""
+    return 100 + 200 * samples
 
 
 def _plain(changes) -> dict:

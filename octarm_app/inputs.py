@@ -119,11 +119,11 @@ class VectorInput:
 
 
 def _vector(
-    key: str, label: str, start: int, names: Sequence[str], unit: str, lo: float, hi: float
+    key: str, label: str, start: int, names: Sequence[str], unit: str, lo: float, highs: Sequence[float]
 ) -> VectorInput:
     entries = tuple(
         NumberInput(f"{key}[{start + i}]", f"{key} {n} [{unit}]", unit, lo, hi, 1e-4, 0.0)
-        for i, n in enumerate(names)
+        for i, (n, hi) in enumerate(zip(names, highs))
     )
     return VectorInput(key, label, start, entries)
 
@@ -136,11 +136,11 @@ MASS_DISTRIBUTION = ChoiceInput(
     "mass_distribution", "mass distribution", ("uniform", "per_section"), "uniform"
 )
 VECTOR_INPUTS = (
-    _vector("stiffness", "stiffness d1-d3 [N/m]", 0, ("d1", "d2", "d3"), "N/m", 0.0, 1000.0),
-    _vector("stiffness", "stiffness k1-k3 [N m^3]", 3, ("k1", "k2", "k3"), "N m^3", 0.0, 10.0),
-    _vector("damping", "damping d1-d3 [N s/m]", 0, ("d1", "d2", "d3"), "N s/m", 0.0, 100.0),
-    _vector("damping", "damping k1-k3 [N m^3 s]", 3, ("k1", "k2", "k3"), "N m^3 s", 0.0, 1.0),
-    _vector("gravity", "gravity g_x, g_z [m/s^2]", 0, ("g_x", "g_z"), "m/s^2", -20.0, 20.0),
+    _vector("stiffness", "stiffness d1-d3 [N/m]", 0, ("d1", "d2", "d3"), "N/m", 0.0, (1000.0,) * 3),
+    _vector("stiffness", "stiffness k1-k3 [N m^3]", 3, ("k1", "k2", "k3"), "N m^3", 0.0, (10.0,) * 3),
+    _vector("damping", "damping d1-d3 [N s/m]", 0, ("d1", "d2", "d3"), "N s/m", 0.0, (50.0,) * 3),
+    _vector("damping", "damping k1-k3 [N m^3 s]", 3, ("k1", "k2", "k3"), "N m^3 s", 0.0, (1.0, 0.3, 0.05)),
+    _vector("gravity", "gravity g_x, g_z [m/s^2]", 0, ("g_x", "g_z"), "m/s^2", -20.0, (20.0, 20.0)),
 )
 STIFFNESS = VECTOR_INPUTS[0].entries + VECTOR_INPUTS[1].entries
 DAMPING = VECTOR_INPUTS[2].entries + VECTOR_INPUTS[3].entries

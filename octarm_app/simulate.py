@@ -55,8 +55,13 @@ def describe_status(status: int, t: float, y: np.ndarray, params: ArmParams) -> 
         return f"the state stopped being finite {at}; reset, and lower the inputs or the time step"
     if status == layout.STATUS_STEP_COLLAPSE:
         return (
-            f"the adaptive step size collapsed (or the step budget ran out) {at}; "
+            f"the adaptive step size collapsed {at}; "
             "the dynamics are too stiff here: lower the inputs or loosen rtol/atol"
+        )
+    if status == layout.STATUS_STEP_BUDGET:
+        return (
+            f"the adaptive integrator used its step budget (max_steps) {at}; "
+            "the dynamics are stiff here: raise max_steps, loosen rtol/atol, or lower the inputs"
         )
     if status == layout.STATUS_NOT_SPD:
         return f"the mass matrix stopped being positive definite {at}; reset, and lower the inputs"

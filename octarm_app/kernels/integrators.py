@@ -19,6 +19,7 @@ from .layout import (
     STATUS_NONFINITE,
     STATUS_NOT_SPD,
     STATUS_OK,
+    STATUS_STEP_BUDGET,
     STATUS_STEP_COLLAPSE,
 )
 
@@ -170,14 +171,15 @@ def dp54_integrate(
 ):
     """Adaptive Dormand-Prince 5(4) with error control, sampled at times t_out (see `dp54_advance`)."""
     step_io = np.array([h_init])
+    last = np.empty(N_STATE + 1)
     return dp54_advance(
-        y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y, out_tau, stats
+        y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y, out_tau, stats, last
     )
 
 
 @njit(cache=True, nogil=True)
 def dp54_advance(
-    y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y, out_tau, stats
+    y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y, out_tau, stats, last
 ):
     """Adaptive Dormand-Prince 5(4) with error control, sampled at times t_out.
 
@@ -187,9 +189,14 @@ def dp54_advance(
     discontinuities, sorted) and at t_out[-1]; the FSAL stage is re-evaluated
     after a break. The error norm is the RMS of err / (atol + rtol |y|).
     stats receives [accepted steps, rejected steps, right-hand-side calls].
+    A run that needs more than max_steps steps stops with STATUS_STEP_BUDGET
+    (the samples so far are valid); one whose step falls below h_min with
+    STATUS_STEP_COLLAPSE.
     step_io[0] is the first step size to try [s], and receives the step the
     controller proposes next, so that consecutive calls over adjacent pieces
     of a run (the live engine's ticks) continue with the step it had found.
+    last (13,) receives [t, y] of the last accepted step, from which a run
+    stopped by its step budget between two samples can continue.
     Returns (samples written, status).
     """
     M = np.empty((N_DOF, N_DOF))
@@ -221,8 +228,10 @@ def dp54_advance(
     i_break = 0
     while i_break < breaks.shape[0] and breaks[i_break] <= t:
         i_break += 1
+    budget_spent = False
     while i_out < n_out:
         if n_acc + n_rej >= max_steps:
+            budget_spent = True
             break
         t_stop = t_final
         if i_break < breaks.shape[0] and breaks[i_break] < t_stop:
@@ -298,6 +307,9 @@ def dp54_advance(
         step = max(step, step_now * factor) if hit else step_now * factor
     stats[0], stats[1], stats[2] = n_acc, n_rej, n_f
     step_io[0] = step
+    last[0] = t
+    for j in range(N_STATE):
+        last[1 + j] = y[j]
     if i_out < n_out:
-        return i_out, STATUS_STEP_COLLAPSE
+        return i_out, STATUS_STEP_BUDGET if budget_spent else STATUS_STEP_COLLAPSE
     return n_out, STATUS_OK

@@ -27,6 +27,7 @@ STATUS_NONFINITE = 1  # the state or its derivative stopped being finite
 STATUS_MIN_LENGTH = 2  # a section length reached the minimum length
 STATUS_STEP_COLLAPSE = 3  # the adaptive step size fell below its minimum
 STATUS_NOT_SPD = 4  # the mass matrix lost positive definiteness
+STATUS_STEP_BUDGET = 5  # the adaptive integrator used its step budget (max_steps) before the end
 
 
 def empty_param_vector() -> np.ndarray:
