@@ -113,3 +113,63 @@ def test_ctrl_c_and_sigterm_stop_cleanly(sig):
     assert proc.returncode == 0, text
     assert "Traceback" not in text
     assert "octarm_app: stopped" in text
+
+
+def _start(args: list[str]):
+    """`octarm-app` in a real process; returns (process, lines printed so far, URL)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "octarm_app", "--port", "0", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    lines: list[str] = []
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if "arm live" in line:
+            break
+    urls = [line.split("open ", 1)[1].split()[0] for line in lines if "open http://" in line]
+    return proc, lines, (urls[0] if urls else None)
+
+
+def _markdown(client, needle: str) -> str:
+    with client.lock:
+        texts = [
+            str(e.props.get("_markdown", "")) for e in client.gui.values() if e.kind == "GuiMarkdownMessage"
+        ]
+    return next((t for t in texts if needle in t), "")
+
+
+@pytest.mark.parametrize("paused", [False, True])
+def test_app_serves_at_once_and_starts_playing_unless_paused(paused):
+    """The URL is printed before the kernels are ready; the arm then plays (or waits, with --paused),
+    and the Run folder says which at a glance."""
+    from viser_ws import ViserClient
+
+    proc, lines, url = _start(["--paused"] if paused else [])
+    try:
+        text = "".join(lines)
+        assert url is not None, text
+        url_line = next(i for i, line in enumerate(lines) if "open http://" in line)
+        live_line = next(i for i, line in enumerate(lines) if "arm live" in line)
+        assert url_line < live_line, "the page must be served before the kernels are ready"
+        assert ("arm live (paused" if paused else "arm live (playing") in lines[live_line]
+        with ViserClient(url) as client:
+            assert client.wait_for(
+                lambda: "Paused" in _markdown(client, "Paused") or "Running" in _markdown(client, "Running"),
+                timeout=10,
+            )
+            if paused:
+                assert "Paused" in _markdown(client, "Paused")
+            else:
+                assert client.wait_for(lambda: "Running" in _markdown(client, "Running"), timeout=10)
+                status = _markdown(client, "Running")
+                assert "real time" in status
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=30)
+    assert proc.returncode == 0
