@@ -296,7 +296,9 @@ def test_post_refuses_what_is_not_a_command(engine):
     [
         eng.SetTau(2, 9.0),  # the default preset's tau_3 slider spans -8 .. 8 N
         eng.SetTauVector((0.0, 0.0, 0.0, 0.0, 0.0, -1.0)),  # tau_6 spans -0.3 .. 0.3 N m^2
-        eng.UpdateParams({"mass_distribution": "per_section", "section_masses": (0.5, 0.5, 0.4)}),  # sum != 1.5
+        eng.UpdateParams(
+            {"mass_distribution": "per_section", "section_masses": (0.5, 0.5, 0.4)}
+        ),  # sum != 1.5
     ],
 )
 def test_commands_the_engine_cannot_apply_are_a_notice(engine, command):
