@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Performance benchmark of the browser app (issue 3, "Performance").
+"""Performance benchmark of the browser app (its performance targets).
 
 One run (about 90 s) starts the real app, connects one headless Chromium page
 and prints one markdown table. Every ratio is between two numbers measured in
@@ -62,7 +62,7 @@ PRESET = "straight_start"  # sine inputs on the curvatures: the arm never stops 
 VIEWPORT = (1280, 800)
 SMALL_VIEWPORT = (320, 240)
 
-# Targets (issue 3, "Performance").
+# Targets of the browser app.
 TARGET_RTF = 1.0
 RTF_TOLERANCE = 0.01  # PASS if |RTF - 1| <= 1 %
 TARGET_UPDATES = 30.0  # scene updates per second reaching the client

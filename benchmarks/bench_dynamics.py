@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Performance benchmark of the dynamics core (issue 2, "Performance").
+"""Performance benchmark of the dynamics core (its performance targets).
 
 Prints one table, measured in one run; every ratio is against a baseline
 measured in the same run. Times are the minimum over several repeats after a

@@ -19,7 +19,7 @@ import octarm_app as oa
 from octarm_app import Schedule, Segment
 from octarm_app.io import trajectory_csv as tcsv
 
-# The column list of the brief, spelled out (not taken from the package).
+# The documented column list (README, "CSV format"), spelled out (not taken from the package).
 EXPECTED_COLUMNS = (
     ["t", "d1", "d2", "d3", "k1", "k2", "k3"]
     + ["d1_dot", "d2_dot", "d3_dot", "k1_dot", "k2_dot", "k3_dot"]

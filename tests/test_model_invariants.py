@@ -342,7 +342,7 @@ def test_mass_matrix_continuous_across_series_switch(distribution, errlog):
     J = (3 f2 - f3 - 3 f1 + f0) / 2 (extrapolate each side's pair to theta*): for
     a smooth f it is O(delta^3 theta^3 f''') ~ 1e-21, and rounding adds ~4 eps
     ||M||; the closed forms' own cancellation at |a| = 0.5 is ~1e-15. Tolerance:
-    1e-13 relative (max norm), as stated in the brief.
+    1e-13 relative (max norm).
     """
     p = oa.ArmParams(mass=1.0, radius=0.04)
     if distribution == "per_section":
@@ -489,7 +489,7 @@ def test_mass_matrix_matches_independent_reference(q, p, errlog):
     series below |a| = 1), Jacobians by complex step of that code, 64-node
     Gauss-Legendre over u. Both are exact to ~1e-14 for |theta| <= 2 pi (the
     kernel's 10-node rule is "~1e-15 relative"); 1e-9 (Frobenius, relative) is
-    the tolerance of the brief.
+    the tolerance.
     """
     M = oa.mass_matrix(q, p)
     Mr = ref.mass_matrix_ref(q, *ref_mass_args(p))

@@ -236,7 +236,7 @@ def test_integrators_match_scipy_reference(scenario, integrator, scipy_reference
     run, the same written as a preset (a step ending at t = 5 s), and a schedule
     with discontinuities (steps on at t = 1 s, off at t = 3 s on tau_3 and tau_6)
     with springs and damping. Errors over every sample of q and q'.
-    1e-7 is the brief's tolerance: RK4's error at dt = 1e-3 is ~1e-12 for the
+    1e-7 is the required tolerance: RK4's error at dt = 1e-3 is ~1e-12 for the
     paper scenario and ~2e-8 for the springy one when the inputs are handled
     correctly (test_rk4_with_left_limit_inputs_meets_the_tolerance), the adaptive
     run's ~3e-9 (rtol 1e-8), the reference's < 1e-9 (an rtol 1e-11 rerun
