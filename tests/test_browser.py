@@ -146,10 +146,19 @@ def test_two_browsers_share_one_simulation(browser, running_app):
         "xpath=ancestor::div[.//*[@role='slider']][1]"
     )
     box = row.locator("input:not([type='hidden'])").last  # the number box beside the slider
-    box.fill("1.5")
-    box.press("Enter")
     other = slider(second, "tau_2")
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline and float(other.get_attribute("aria-valuenow")) != 1.5:
-        time.sleep(0.2)
+    # viser runs a page's callbacks only once the page has reported its camera; an edit made
+    # before that (a loaded machine can delay it) is set back to the engine's value, as it
+    # should be, so the edit is made again, up to three times.
+    for _ in range(3):
+        box.fill("1.5")
+        box.press("Enter")
+        deadline = time.monotonic() + 8
+        while time.monotonic() < deadline and float(other.get_attribute("aria-valuenow")) != 1.5:
+            time.sleep(0.2)
+        if float(other.get_attribute("aria-valuenow")) == 1.5:
+            break
     assert float(other.get_attribute("aria-valuenow")) == 1.5
+    time.sleep(1.0)  # after the edits settle, the engine's value is republished: it must be 1.5 too
+    assert float(other.get_attribute("aria-valuenow")) == 1.5
+    assert float(slider(first, "tau_2").get_attribute("aria-valuenow")) == 1.5
