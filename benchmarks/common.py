@@ -111,3 +111,21 @@ def load_average() -> str:
         return " / ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:
         return "n/a"
+
+
+def text_table(headers: list[str], rows: list[list[str]], title: str = "") -> str:
+    """A plain-text table with aligned columns (text left, numbers right), under an optional title."""
+    cells = [[str(c) for c in headers]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+
+    def numeric(text: str) -> bool:
+        return bool(text) and (text[0].isdigit() or text[0] in "+-.") and text not in ("-",)
+
+    def line(row: list[str]) -> str:
+        parts = [c.rjust(w) if numeric(c) else c.ljust(w) for c, w in zip(row, widths)]
+        return "  ".join(parts).rstrip()
+
+    out = [title] if title else []
+    out += [line(cells[0]), "  ".join("-" * w for w in widths)]
+    out += [line(r) for r in cells[1:]]
+    return "\n".join(out)
