@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Benchmark of the live engine and the browser app: CPU, downloads, start-up, browsers agreeing.
 
-    .venv/bin/python benchmarks/bench_live.py                         # everything, about 4 minutes
+    .venv/bin/python benchmarks/bench_live.py                         # everything, about 2 minutes
     .venv/bin/python benchmarks/bench_live.py --no-startup --no-clients
 
 Four tables, printed as plain text to stdout (progress goes to stderr):
