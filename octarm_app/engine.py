@@ -100,7 +100,7 @@ DIAGNOSTICS_SECONDS = 0.2  # [s] wall-clock period of det M, skew residual, ener
 RTF_WINDOW_SECONDS = 1.0  # [s] wall-clock window of the achieved real-time factor
 MAX_EVENTS = 1000  # parameter / input-source changes kept for the CSV sidecar (newest)
 MAX_PENDING_COMMANDS = 10_000  # posted but not yet applied; more is refused (a flood from a client)
-EXPORT_CHUNK_ROWS = 20_000  # recorded rows copied under the lock at a time by `export_chunks`
+EXPORT_CHUNK_ROWS = 2_000  # rows per chunk of `export`: ~20 ms of formatting holding the GIL
 
 
 def input_source_for(preset: Preset) -> str:
@@ -325,9 +325,10 @@ class SimEngine:
         Only the bounds and the metadata are taken under the lock here; the
         iterator copies `EXPORT_CHUNK_ROWS` rows at a time, each under the
         lock for about a millisecond, so physics never waits for a download.
-        It yields the rows recorded up to this call; if the recording is reset
-        while it runs, it stops early (the caller sees fewer rows than
-        ``Export.rows``).
+        It yields the rows recorded up to this call; rows that a full ring
+        overwrites before they are read are skipped, and if the recording is
+        reset while it runs it stops early (either way the caller sees fewer
+        rows than ``Export.rows``).
         """
         with self._lock:
             first, end = self._recorder.bounds()
@@ -342,7 +343,8 @@ class SimEngine:
                     if self._recorder.generation != generation:
                         return
                     oldest, _ = self._recorder.bounds()
-                    if a < oldest:  # overwritten meanwhile (a full ring): these rows are gone
+                    a = max(a, oldest)  # a full ring overwrote the oldest rows meanwhile: skip them
+                    if a >= end:
                         return
                     block = self._recorder.rows_between(a, min(a + EXPORT_CHUNK_ROWS, end))
                 a += block.shape[0]

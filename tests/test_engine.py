@@ -338,3 +338,17 @@ def test_load_preset_switches_scenario_and_input_source(engine):
     traj = engine.trajectory()
     np.testing.assert_array_equal(traj.tau, np.array([step.schedule(t) for t in traj.t]))
     assert traj.info["input_source"] == "schedule" and traj.info["schedule"] == step.schedule.to_dict()
+
+
+def test_export_of_a_full_ring_survives_overwrites(preset):
+    """A download of a full recording that keeps recording skips only the rows overwritten meanwhile."""
+    e = eng.SimEngine(preset, recorder_capacity=500)
+    for _ in range(40):
+        e._apply(eng.Step(0.1))  # 4 s at 200 Hz: the 500-row ring is full
+    export, chunks = e.export()
+    assert export.rows == 500
+    e._apply(eng.Step(0.1))  # 20 more rows overwrite the 20 oldest before the first chunk is read
+    rows = np.concatenate(list(chunks))
+    assert rows.shape[0] == 480
+    assert np.all(np.diff(rows[:, COL_T]) > 0)
+    assert rows[-1, COL_T] == pytest.approx(4.0)
