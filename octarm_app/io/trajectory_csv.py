@@ -20,6 +20,7 @@ checksum does not match it, which `verify_trajectory_files` (and
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import gzip
 import hashlib
@@ -255,24 +256,31 @@ class _TempFile:
             pass
 
 
-def atomic_write_files(files: dict[Path, bytes]) -> None:
-    """Write several files so that an interruption leaves none of them half-written.
-
-    Every file goes to a temporary file in its target folder first; only when
-    all are complete are they renamed into place, in the order given.
-    """
+@contextlib.contextmanager
+def _renamed_into_place() -> Iterator[list[_TempFile]]:
+    """Collect complete temporary files; rename them into place in order, or discard them all."""
     temps: list[_TempFile] = []
     try:
-        for path, data in files.items():
-            temps.append(_TempFile(Path(path)))
-            temps[-1].file.write(data)
-            temps[-1].finish()
+        yield temps
         for temp in temps:
             os.replace(temp.name, temp.path)
     except BaseException:
         for temp in temps:
             temp.discard()
         raise
+
+
+def atomic_write_files(files: dict[Path, bytes]) -> None:
+    """Write several files so that an interruption leaves none of them half-written.
+
+    Every file goes to a temporary file in its target folder first; only when
+    all are complete are they renamed into place, in the order given.
+    """
+    with _renamed_into_place() as temps:
+        for path, data in files.items():
+            temps.append(_TempFile(Path(path)))
+            temps[-1].file.write(data)
+            temps[-1].finish()
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -294,8 +302,7 @@ def write_trajectory(traj: Trajectory, path: str | Path, metadata: bool = True) 
     """
     path = Path(path)
     side = sidecar_path(path)
-    temps: list[_TempFile] = []
-    try:
+    with _renamed_into_place() as temps:
         csv_temp = _TempFile(path)
         temps.append(csv_temp)
         if _is_gzip_name(path):
@@ -316,12 +323,6 @@ def write_trajectory(traj: Trajectory, path: str | Path, metadata: bool = True) 
                 os.unlink(side)
             except FileNotFoundError:
                 pass
-        for temp in temps:
-            os.replace(temp.name, temp.path)
-    except BaseException:
-        for temp in temps:
-            temp.discard()
-        raise
     return path
 
 
