@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import commands
 from .checks import skew_residual
 from .commands import (
     COMMAND_TYPES,
@@ -64,23 +65,12 @@ from .recorder import COL_OUTPUTS, COL_Q, COL_QD, COL_T, COL_TAU, N_COLUMNS, Rec
 from .schedule import Schedule
 from .simulate import Trajectory, describe_status
 
-__all__ = [
+__all__ = [  # the command classes are re-exported: `engine.SetTau(...)` reads well at call sites
+    *commands.__all__,
     "STEP_SECONDS",
-    "Command",
     "Diagnostics",
-    "InvalidCommandError",
-    "LoadPreset",
-    "Pause",
-    "Play",
-    "Reset",
-    "SetInputSource",
-    "SetSpeed",
-    "SetTau",
-    "SetTauVector",
     "SimEngine",
     "Snapshot",
-    "Step",
-    "UpdateParams",
     "input_source_for",
     "warm_up",
 ]
@@ -555,7 +545,7 @@ class SimEngine:
         started = time.perf_counter()
         written, status = ki.dp54_advance(
             self._y, grid, breaks, self._pvec, table, LIVE_RTOL, LIVE_ATOL,
-            self._step_size, h_min, ki_max_steps(n), out_y, out_tau, self._stats, self._last,
+            self._step_size, h_min, _tick_step_budget(n), out_y, out_tau, self._stats, self._last,
         )  # fmt: skip
         elapsed = time.perf_counter() - started
         self._seconds_per_sample = 0.8 * self._seconds_per_sample + 0.2 * elapsed / max(written - 1, 1)
@@ -638,7 +628,7 @@ class SimEngine:
             self._diagnostics = diag
 
 
-def ki_max_steps(samples: int) -> int:
+def _tick_step_budget(samples: int) -> int:
     """Step budget of one tick; a tick that spends it ends early and the next one carries on."""
     return 100 + 200 * samples
 

@@ -201,12 +201,12 @@ class ControlPanel:
         binding.dirty = True
         try:
             command = build(binding.handle.value)
-            seq = self._engine.post(command)
         except InvalidCommandError as exc:
             self._notify(event.client, "Not applied", str(exc))
             return
-        binding.pending_seq = seq
-        self._remember(seq, event.client_id)
+        seq = self._post_from(event, command)
+        if seq is not None:
+            binding.pending_seq = seq
 
     def _on_refused(self, client_id, handle) -> None:
         """The firewall dropped a value from a browser: put its widget back soon, and say why."""
