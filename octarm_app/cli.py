@@ -29,6 +29,7 @@ import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from .inputs import InvalidCommandError, check_preset_fits
 from .io.presets import DEFAULT_PRESET, METHODS, Preset, PresetError, load_preset, preset_names
 from .io.trajectory_csv import sidecar_path
 
@@ -271,7 +272,10 @@ def _signals_deferred() -> Iterator[list]:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    _load(args.preset)  # a bad preset is a usage error before anything starts
+    try:  # a bad preset, or one the app's widgets cannot show, is a usage error before anything starts
+        check_preset_fits(_load(args.preset))
+    except InvalidCommandError as exc:
+        raise UsageError(str(exc)) from None
     try:
         from octarm_app.app import serve
     except ImportError as exc:

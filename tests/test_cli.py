@@ -148,9 +148,7 @@ def test_serve_help_describes_paused():
 def test_the_app_serve_accepts_paused():
     app = pytest.importorskip("octarm_app.app")
     params = inspect.signature(app.serve).parameters
-    if "paused" not in params:
-        pytest.skip("octarm_app.app.serve has no paused keyword in this tree yet")
-    assert params["paused"].default is False
+    assert "paused" in params and params["paused"].default is False
 
 
 def test_serve_accepts_a_preset_path(fake_app):
@@ -167,6 +165,18 @@ def test_serve_bad_input_exits_2_without_serving(fake_app, argv, capsys):
     assert fake_app == []
     err = capsys.readouterr().err
     assert "error" in err and "Traceback" not in err
+
+
+def test_serve_refuses_a_preset_the_app_cannot_show(fake_app, tmp_path, capsys):
+    """A valid preset whose mass is beyond the app's mass slider is a usage error naming file and key."""
+    text = (preset_dir() / "octarm_interactive.toml").read_text().replace("mass = 1.5 ", "mass = 20.0 ")
+    path = tmp_path / "heavy.toml"
+    path.write_text(text)
+    assert cli.main(["--preset", str(path)]) == 2
+    assert fake_app == []
+    err = capsys.readouterr().err
+    assert "heavy.toml" in err and "params.mass" in err and "[0.05, 10] kg" in err
+    assert "Traceback" not in err
 
 
 # --------------------------------------------------------------------------- simulate
