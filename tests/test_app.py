@@ -82,41 +82,11 @@ def test_readouts_show_state_and_checks():
     assert "minimum length" in format_readouts(e.snapshot())
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
-def test_ctrl_c_and_sigterm_stop_cleanly(sig):
-    """`octarm-app` in a real process: Ctrl-C (SIGINT) or SIGTERM stops it with exit code 0, no traceback."""
-    import signal
+def _start(args: list[str], until: str = "arm live"):
+    """`octarm-app` in a real process, read up to the line containing ``until``.
 
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "octarm_app", "--port", "0"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
-        output = []
-        deadline = time.monotonic() + 180
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            output.append(line)
-            if "open http://127.0.0.1:" in line:
-                break
-        assert any("open http://127.0.0.1:" in line for line in output), "".join(output)
-        time.sleep(0.5)
-        proc.send_signal(getattr(signal, sig))
-        rest, _ = proc.communicate(timeout=30)
-    finally:
-        proc.kill()
-    text = "".join(output) + rest
-    assert proc.returncode == 0, text
-    assert "Traceback" not in text
-    assert "octarm_app: stopped" in text
-
-
-def _start(args: list[str]):
-    """`octarm-app` in a real process; returns (process, lines printed so far, URL)."""
+    Returns (process, lines printed so far, URL or None).
+    """
     proc = subprocess.Popen(
         [sys.executable, "-m", "octarm_app", "--port", "0", *args],
         stdout=subprocess.PIPE,
@@ -130,10 +100,29 @@ def _start(args: list[str]):
         if not line:
             break
         lines.append(line)
-        if "arm live" in line:
+        if until in line:
             break
     urls = [line.split("open ", 1)[1].split()[0] for line in lines if "open http://" in line]
     return proc, lines, (urls[0] if urls else None)
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_and_sigterm_stop_cleanly(sig):
+    """`octarm-app` in a real process: Ctrl-C (SIGINT) or SIGTERM stops it with exit code 0, no traceback."""
+    import signal
+
+    proc, output, url = _start([], until="open http://127.0.0.1:")
+    try:
+        assert url is not None, "".join(output)
+        time.sleep(0.5)
+        proc.send_signal(getattr(signal, sig))
+        rest, _ = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    text = "".join(output) + rest
+    assert proc.returncode == 0, text
+    assert "Traceback" not in text
+    assert "octarm_app: stopped" in text
 
 
 def _markdown(client, needle: str) -> str:

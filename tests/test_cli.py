@@ -304,28 +304,9 @@ def test_interrupt_in_process_leaves_the_old_file_untouched(tmp_path, monkeypatc
 def test_sigint_mid_run_leaves_no_partial_file(tmp_path):
     """Run the CLI in a subprocess, wait for its progress bar, press Ctrl-C."""
     out = tmp_path / "long.csv"
-    proc = subprocess.Popen(
-        [*command(), "simulate", "straight_start", "-o", str(out), "--t-end", "3000"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-    )
-    seen = b""
-    deadline = time.monotonic() + 90
-    try:
-        while b"simulated" not in seen:  # the tqdm bar: the run is under way
-            assert proc.poll() is None, seen.decode(errors="replace")
-            assert time.monotonic() < deadline, "no progress bar"
-            ready, _, _ = select.select([proc.stderr], [], [], 1.0)
-            if ready:
-                seen += os.read(proc.stderr.fileno(), 4096)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    err = (seen + err).decode(errors="replace")
-    assert proc.returncode == 130, err
+    argv = ["simulate", "straight_start", "-o", str(out), "--t-end", "3000"]
+    code, err = _signal_mid_run(argv, signal.SIGINT)
+    assert code == 130, err
     assert "interrupted; no CSV written" in err
     assert "Traceback" not in err
     assert list(tmp_path.iterdir()) == []  # no CSV, no sidecar, no temporary file
@@ -375,7 +356,7 @@ def test_unwritable_output_is_a_one_line_error(tmp_path, monkeypatch, capsys):
 # --------------------------------------------------------------------------- SIGTERM
 
 
-def _signal_mid_run(tmp_path, argv, sig) -> tuple[int, str]:
+def _signal_mid_run(argv, sig) -> tuple[int, str]:
     """Run the CLI in a subprocess on a long run, wait for its progress bar, send sig."""
     proc = subprocess.Popen([*command(), *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     seen = b""
@@ -399,7 +380,7 @@ def _signal_mid_run(tmp_path, argv, sig) -> tuple[int, str]:
 def test_sigterm_mid_run_is_handled_like_ctrl_c(tmp_path):
     out = tmp_path / "long.csv"
     argv = ["simulate", "straight_start", "-o", str(out), "--t-end", "3000"]
-    code, err = _signal_mid_run(tmp_path, argv, signal.SIGTERM)
+    code, err = _signal_mid_run(argv, signal.SIGTERM)
     assert code == 143, err
     assert "terminated; no CSV written" in err
     assert "Traceback" not in err
@@ -407,7 +388,7 @@ def test_sigterm_mid_run_is_handled_like_ctrl_c(tmp_path):
 
 
 def test_sigterm_mid_check(tmp_path):
-    code, err = _signal_mid_run(tmp_path, ["check", "straight_start", "--t-end", "3000"], signal.SIGTERM)
+    code, err = _signal_mid_run(["check", "straight_start", "--t-end", "3000"], signal.SIGTERM)
     assert code == 143, err
     assert err.rstrip().endswith("octarm-app: terminated")
     assert "Traceback" not in err
