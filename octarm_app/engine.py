@@ -191,6 +191,7 @@ class SimEngine:
         self._out_tau = np.empty((MAX_STEPS_PER_TICK + 1, 6))
         self._stats = np.zeros(3, dtype=np.int64)
         self._last = np.empty(ki.N_STATE + 1)  # [t, y] of the integrator's last accepted step
+        self._inputs_cache: tuple = (None, None, None)  # (key, schedule table, breakpoints)
         self._load(preset)
 
     # ---- public API (any thread) -------------------------------------------------
@@ -384,13 +385,15 @@ class SimEngine:
         return self._tau_sliders.copy()
 
     def _input_table(self) -> tuple[np.ndarray, np.ndarray]:
-        """The schedule table the kernel evaluates, and its breakpoints."""
-        if self._input_source == "schedule":
-            schedule = self._preset.schedule
-        else:
-            schedule = Schedule.constant(self._tau_sliders)
-        t_end = (self._step + MAX_STEPS_PER_TICK + 1) * PHYSICS_DT
-        return schedule.table, schedule.breakpoints(t_end)
+        """The schedule table the kernel evaluates, and its breakpoints (kept until the inputs change)."""
+        key = (self._input_source, self._preset_seq, self._tau_sliders.tobytes())
+        if self._inputs_cache[0] != key:
+            if self._input_source == "schedule":
+                schedule = self._preset.schedule
+            else:
+                schedule = Schedule.constant(self._tau_sliders)
+            self._inputs_cache = (key, schedule.table, schedule.breakpoints())
+        return self._inputs_cache[1], self._inputs_cache[2]
 
     def _event(self, what: str, **details) -> None:
         self._events.append({"t": self._step * PHYSICS_DT, "event": what, **details})
