@@ -59,9 +59,10 @@ from .inputs import NumberInput, describe, tau_inputs
 from .io.presets import Preset
 from .kernels import arm, layout
 from .kernels import integrators as ki
+from .kernels.layout import N_SAMPLE_COLUMNS, SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
 from .model import mass_matrix
 from .params import ArmParams
-from .recorder import COL_OUTPUTS, COL_Q, COL_QD, COL_T, COL_TAU, N_COLUMNS, Recorder
+from .recorder import Recorder
 from .schedule import Schedule
 from .simulate import Trajectory, describe_status
 
@@ -187,10 +188,10 @@ class SimEngine:
         self._seconds_per_sample = 1e-5  # [s] wall time per physics sample, running average
         # Scratch for one tick of physics (engine thread only).
         self._grid = np.empty(MAX_STEPS_PER_TICK + 1)
-        self._out_y = np.empty((MAX_STEPS_PER_TICK + 1, ki.N_STATE))
+        self._out_y = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_STATE))
         self._out_tau = np.empty((MAX_STEPS_PER_TICK + 1, 6))
         self._stats = np.zeros(3, dtype=np.int64)
-        self._last = np.empty(ki.N_STATE + 1)  # [t, y] of the integrator's last accepted step
+        self._last = np.empty(layout.N_STATE + 1)  # [t, y] of the integrator's last accepted step
         self._inputs_cache: tuple = (None, None, None)  # (key, schedule table, breakpoints)
         self._load(preset)
 
@@ -307,7 +308,7 @@ class SimEngine:
         """Everything recorded since the last reset (bounded by the recorder's capacity)."""
         with self._lock:
             rows = self._recorder.latest()
-            params = self._params_at(rows[0, COL_T]) if rows.shape[0] else self._params
+            params = self._params_at(rows[0, SAMPLE_T]) if rows.shape[0] else self._params
             return self._recorder.to_trajectory(params, self._info(), rows)
 
     def export(self) -> tuple[Export, object]:
@@ -324,7 +325,7 @@ class SimEngine:
         with self._lock:
             first, end = self._recorder.bounds()
             generation = self._recorder.generation
-            t_first = self._recorder.row_at(first)[COL_T] if end > first else 0.0
+            t_first = self._recorder.row_at(first)[SAMPLE_T] if end > first else 0.0
             export = Export(self._params_at(t_first), self._info(), end - first)
 
         def chunks():
@@ -580,16 +581,16 @@ class SimEngine:
         return written - 1
 
     def _record(self, t: np.ndarray, y: np.ndarray, tau: np.ndarray) -> None:
-        rows = np.empty((t.shape[0], N_COLUMNS))
-        rows[:, COL_T] = t
-        rows[:, COL_Q] = y[:, :6]
-        rows[:, COL_QD] = y[:, 6:]
-        rows[:, COL_TAU] = tau
+        rows = np.empty((t.shape[0], N_SAMPLE_COLUMNS))
+        rows[:, SAMPLE_T] = t
+        rows[:, SAMPLE_Q] = y[:, :6]
+        rows[:, SAMPLE_QD] = y[:, 6:]
+        rows[:, SAMPLE_TAU] = tau
         outputs = np.empty((t.shape[0], 5))
         arm.trajectory_outputs_kernel(
             np.ascontiguousarray(y[:, :6]), np.ascontiguousarray(y[:, 6:]), self._pvec, outputs
         )
-        rows[:, COL_OUTPUTS] = outputs
+        rows[:, SAMPLE_OUTPUTS] = outputs
         self._recorder.append(rows)
 
     def _fail(self, message: str) -> None:

@@ -21,7 +21,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from .schedule import CHANNEL_UNITS
+from .kernels.layout import CHANNEL_UNITS
 
 __all__ = [
     "DAMPING",

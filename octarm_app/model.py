@@ -12,8 +12,6 @@ import numpy as np
 from .kernels import arm
 from .params import ArmParams
 
-STATE_NAMES = ("d1", "d2", "d3", "k1", "k2", "k3")
-
 
 def _vector6(name: str, value) -> np.ndarray:
     try:

@@ -1,24 +1,18 @@
 """A bounded record of a live simulation: a preallocated ring buffer.
 
-Memory is fixed at construction (``capacity`` rows of `N_COLUMNS` float64),
-so a session left running for hours never grows; once full, the oldest
-samples are overwritten and counted in ``dropped``.
+Memory is fixed at construction (``capacity`` rows of float64, one recorded
+sample each, columns as `kernels.layout.SAMPLE_COLUMNS`), so a session left
+running for hours never grows; once full, the oldest samples are overwritten
+and counted in ``dropped``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .kernels.layout import N_SAMPLE_COLUMNS, SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
 from .params import ArmParams
 from .simulate import Trajectory
-
-# Row layout: t, q (6), qd (6), tau (6), tip x, tip z, tip heading, kinetic, potential.
-COL_T = 0
-COL_Q = slice(1, 7)
-COL_QD = slice(7, 13)
-COL_TAU = slice(13, 19)
-COL_OUTPUTS = slice(19, 24)
-N_COLUMNS = 24
 
 
 class Recorder:
@@ -27,7 +21,7 @@ class Recorder:
     def __init__(self, capacity: int):
         if capacity < 2:
             raise ValueError(f"capacity must be >= 2 samples, got {capacity}")
-        self._rows = np.empty((capacity, N_COLUMNS))
+        self._rows = np.empty((capacity, N_SAMPLE_COLUMNS))
         self._next = 0  # index the next row is written to
         self._count = 0
         self._total = 0  # rows appended since the last clear (absolute index of the next row)
@@ -57,7 +51,7 @@ class Recorder:
         self.generation += 1
 
     def append(self, rows: np.ndarray) -> None:
-        """Append rows (k, N_COLUMNS) in time order."""
+        """Append rows (k, N_SAMPLE_COLUMNS) in time order."""
         self._total += rows.shape[0]
         overflow = max(0, self._count + rows.shape[0] - self.capacity)
         rows = rows[-self.capacity :]
@@ -97,11 +91,11 @@ class Recorder:
         """The held rows (or ``rows``, in this layout) as a `Trajectory`."""
         rows = self.latest() if rows is None else rows
         return Trajectory(
-            t=rows[:, COL_T].copy(),
-            q=np.ascontiguousarray(rows[:, COL_Q]),
-            qd=np.ascontiguousarray(rows[:, COL_QD]),
-            tau=np.ascontiguousarray(rows[:, COL_TAU]),
+            t=rows[:, SAMPLE_T].copy(),
+            q=np.ascontiguousarray(rows[:, SAMPLE_Q]),
+            qd=np.ascontiguousarray(rows[:, SAMPLE_QD]),
+            tau=np.ascontiguousarray(rows[:, SAMPLE_TAU]),
             params=params,
             info=dict(info or {}),
-            outputs=np.ascontiguousarray(rows[:, COL_OUTPUTS]),
+            outputs=np.ascontiguousarray(rows[:, SAMPLE_OUTPUTS]),
         )

@@ -17,17 +17,17 @@ from typing import Literal
 import numpy as np
 
 from .kernels import integrators as ki
+from .kernels import layout
+from .kernels.layout import CHANNEL_NAMES
 
 SegmentKind = Literal["constant", "step", "ramp", "sine", "smooth_pulse"]
 KIND_CODES = {
-    "constant": ki.KIND_CONSTANT,
-    "step": ki.KIND_CONSTANT,  # a constant that switches on at `start` (and off at `end`)
-    "ramp": ki.KIND_RAMP,
-    "sine": ki.KIND_SINE,
-    "smooth_pulse": ki.KIND_SMOOTH_PULSE,
+    "constant": layout.KIND_CONSTANT,
+    "step": layout.KIND_CONSTANT,  # a constant that switches on at `start` (and off at `end`)
+    "ramp": layout.KIND_RAMP,
+    "sine": layout.KIND_SINE,
+    "smooth_pulse": layout.KIND_SMOOTH_PULSE,
 }
-CHANNEL_NAMES = ("tau1", "tau2", "tau3", "tau4", "tau5", "tau6")
-CHANNEL_UNITS = ("N", "N", "N", "N m^2", "N m^2", "N m^2")
 
 
 @dataclass(frozen=True)
@@ -77,17 +77,17 @@ class Segment:
             )
 
     def row(self, channel: int) -> list[float]:
-        r = [0.0] * ki.N_COLS
-        r[ki.COL_CHANNEL] = channel
-        r[ki.COL_KIND] = KIND_CODES[self.kind]
-        r[ki.COL_START] = self.start
-        r[ki.COL_END] = self.end
-        r[ki.COL_VALUE] = self.value
-        r[ki.COL_END_VALUE] = self.end_value
-        r[ki.COL_AMPLITUDE] = self.amplitude
-        r[ki.COL_FREQUENCY] = self.frequency
-        r[ki.COL_PHASE] = self.phase
-        r[ki.COL_RISE] = self.rise
+        r = [0.0] * layout.N_COLS
+        r[layout.COL_CHANNEL] = channel
+        r[layout.COL_KIND] = KIND_CODES[self.kind]
+        r[layout.COL_START] = self.start
+        r[layout.COL_END] = self.end
+        r[layout.COL_VALUE] = self.value
+        r[layout.COL_END_VALUE] = self.end_value
+        r[layout.COL_AMPLITUDE] = self.amplitude
+        r[layout.COL_FREQUENCY] = self.frequency
+        r[layout.COL_PHASE] = self.phase
+        r[layout.COL_RISE] = self.rise
         return r
 
     def to_dict(self) -> dict:
@@ -125,7 +125,7 @@ class Schedule:
                     )
         object.__setattr__(self, "channels", channels)
         rows = [seg.row(i) for i, segments in enumerate(channels) for seg in segments]
-        table = np.array(rows, dtype=float).reshape(len(rows), ki.N_COLS)
+        table = np.array(rows, dtype=float).reshape(len(rows), layout.N_COLS)
         table.setflags(write=False)
         object.__setattr__(self, "_table", table)
 

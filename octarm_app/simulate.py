@@ -19,12 +19,12 @@ import numpy as np
 
 from .kernels import arm, layout
 from .kernels import integrators as ki
+from .kernels.layout import METHODS
 from .model import _vector6, check_configuration
 from .params import ArmParams
 from .schedule import Schedule
 
 Method = Literal["rk4", "adaptive", "scipy"]
-METHODS = ("rk4", "adaptive", "scipy")
 TauInput = Schedule | Callable[[float, np.ndarray, np.ndarray], np.ndarray] | np.ndarray | list | tuple | None
 
 DEFAULT_RTOL = 1e-8
@@ -150,7 +150,7 @@ def _time_grid(t_end: float, dt: float) -> np.ndarray:
 def _run_table(method, y0, t_grid, schedule_table, breaks, pvec, rtol, atol, max_steps):
     """Integrate over t_grid with a schedule table; returns (samples, status, y, tau, stats)."""
     n = t_grid.shape[0]
-    out_y = np.zeros((n, ki.N_STATE))
+    out_y = np.zeros((n, layout.N_STATE))
     out_tau = np.zeros((n, 6))
     stats = np.zeros(3, dtype=np.int64)
     if method == "rk4":
@@ -196,7 +196,7 @@ def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_
     """
     from scipy.integrate import solve_ivp
 
-    ydot = np.empty(ki.N_STATE)
+    ydot = np.empty(layout.N_STATE)
     tau = np.empty(6)
     scratch = (np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6))
     min_length = pvec[layout.P_MIN_LENGTH]
@@ -347,7 +347,7 @@ PROGRESS_CHUNK = 500  # samples per chunk when a progress callback is given
 def _run_in_chunks(run_piece, y0, t_grid, chunk, progress):
     """Run ``run_piece(y, grid)`` over consecutive pieces of t_grid of ``chunk`` intervals."""
     n = t_grid.shape[0]
-    out_y = np.zeros((n, ki.N_STATE))
+    out_y = np.zeros((n, layout.N_STATE))
     out_tau = np.zeros((n, 6))
     stats = np.zeros(3, dtype=np.int64)
     out_y[0] = y0

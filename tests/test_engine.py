@@ -13,7 +13,7 @@ import pytest
 
 from octarm_app import engine as eng
 from octarm_app.io.presets import load_preset
-from octarm_app.recorder import COL_T
+from octarm_app.kernels.layout import SAMPLE_T as COL_T
 
 
 @pytest.fixture(scope="module")

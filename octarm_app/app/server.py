@@ -25,7 +25,7 @@ import viser
 from .. import engine as eng
 from ..inputs import InvalidCommandError, check_preset_fits
 from ..io.presets import DEFAULT_PRESET, Preset, PresetError, list_presets, load_preset
-from ..recorder import COL_Q, COL_T, COL_TAU
+from ..kernels.layout import SAMPLE_Q, SAMPLE_T, SAMPLE_TAU
 from .controls import ControlPanel
 from .readouts import format_readouts, format_status
 from .scene import SECTION_COLORS, ArmScene
@@ -129,9 +129,9 @@ class ArmApp:
         if rows.shape[0] < 2:
             return
         rows = rows[:: max(1, rows.shape[0] // PLOT_POINTS)]
-        t = rows[:, COL_T]
-        q = rows[:, COL_Q]
-        tau = rows[:, COL_TAU]
+        t = rows[:, SAMPLE_T]
+        q = rows[:, SAMPLE_Q]
+        tau = rows[:, SAMPLE_TAU]
         with self.server.atomic():
             self.plots["lengths"].data = (t, q[:, 0], q[:, 1], q[:, 2])
             self.plots["curvatures"].data = (t, q[:, 3], q[:, 4], q[:, 5])

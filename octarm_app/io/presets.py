@@ -51,8 +51,9 @@ import msgspec
 import numpy as np
 from msgspec import UNSET, Meta, UnsetType
 
+from ..kernels.layout import CHANNEL_NAMES, METHODS
 from ..params import ArmParams
-from ..schedule import CHANNEL_NAMES, KIND_CODES, Schedule, Segment
+from ..schedule import KIND_CODES, Schedule, Segment
 from ..simulate import MAX_SAMPLES
 
 if sys.version_info >= (3, 11):
@@ -73,7 +74,6 @@ __all__ = [
 ]
 
 DEFAULT_PRESET = "octarm_interactive"
-METHODS = ("rk4", "adaptive", "scipy")
 BUILTIN_PREFIX = "builtin:"
 MAX_MAGNITUDE = 1e6  # largest |number| in a preset (except a segment's end = inf)
 

@@ -38,34 +38,16 @@ import numpy as np
 # No import cycle: octarm_app/__init__ never imports this module, so the
 # package (and its __version__) is complete before this line runs.
 from .. import __version__
+from ..kernels.layout import SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
 
 if TYPE_CHECKING:
     from ..params import ArmParams
     from ..simulate import Trajectory
 
 FORMAT_VERSION = 1
-STATE = ("d1", "d2", "d3", "k1", "k2", "k3")
-COLUMNS = (
-    ("t",)
-    + STATE
-    + tuple(f"{s}_dot" for s in STATE)
-    + tuple(f"tau{i}" for i in range(1, 7))
-    + ("tip_x", "tip_z", "tip_angle", "kinetic_energy", "potential_energy")
-)
-UNITS = dict(
-    {"t": "s"},
-    **{s: "m" for s in STATE[:3]},
-    **{s: "1/m" for s in STATE[3:]},
-    **{f"{s}_dot": "m/s" for s in STATE[:3]},
-    **{f"{s}_dot": "1/(m s)" for s in STATE[3:]},
-    **{f"tau{i}": "N" for i in (1, 2, 3)},
-    **{f"tau{i}": "N m^2" for i in (4, 5, 6)},
-    tip_x="m",
-    tip_z="m",
-    tip_angle="rad",
-    kinetic_energy="J",
-    potential_energy="J",
-)
+STATE = STATE_NAMES
+COLUMNS = SAMPLE_COLUMNS  # the recorder's sample columns, in its order
+UNITS = dict(zip(SAMPLE_COLUMNS, SAMPLE_UNITS))
 
 CHUNK_ROWS = 8192  # rows formatted at a time when streaming (about 4 MB of text)
 _READ_BLOCK = 1 << 20  # [bytes] read at a time when verifying

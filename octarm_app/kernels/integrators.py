@@ -13,7 +13,21 @@ from numba import njit
 
 from .arm import forward_dynamics_into
 from .layout import (
+    COL_AMPLITUDE,
+    COL_CHANNEL,
+    COL_END,
+    COL_END_VALUE,
+    COL_FREQUENCY,
+    COL_KIND,
+    COL_PHASE,
+    COL_RISE,
+    COL_START,
+    COL_VALUE,
+    KIND_RAMP,
+    KIND_SINE,
+    KIND_SMOOTH_PULSE,
     N_DOF,
+    N_STATE,
     P_MIN_LENGTH,
     STATUS_MIN_LENGTH,
     STATUS_NONFINITE,
@@ -22,14 +36,6 @@ from .layout import (
     STATUS_STEP_BUDGET,
     STATUS_STEP_COLLAPSE,
 )
-
-N_STATE = 2 * N_DOF
-
-# Schedule table: one row per segment.
-COL_CHANNEL, COL_KIND, COL_START, COL_END = 0, 1, 2, 3
-COL_VALUE, COL_END_VALUE, COL_AMPLITUDE, COL_FREQUENCY, COL_PHASE, COL_RISE = 4, 5, 6, 7, 8, 9
-N_COLS = 10
-KIND_CONSTANT, KIND_RAMP, KIND_SINE, KIND_SMOOTH_PULSE = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True)
