@@ -6,8 +6,9 @@ in MODEL.md (see docs/model.md). Kernels are Numba-compiled; the browser app
 (``octarm-app``) runs them live.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
+from ._version import __version__
+from .io.presets import load_preset
+from .io.trajectory_csv import write_trajectory
 from .model import (
     backbone,
     bias_forces,
@@ -20,17 +21,15 @@ from .model import (
     tip_pose,
 )
 from .params import MIN_SECTION_LENGTH, ArmParams
+from .preset import Preset
 from .schedule import Schedule, Segment
-from .simulate import SimulationError, Trajectory, simulate
-
-try:
-    __version__ = version("octarm_app")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
+from .simulate import simulate, simulate_preset
+from .trajectory import SimulationError, Trajectory
 
 __all__ = [
     "MIN_SECTION_LENGTH",
     "ArmParams",
+    "Preset",
     "Schedule",
     "Segment",
     "SimulationError",
@@ -42,8 +41,11 @@ __all__ = [
     "energy",
     "forward_dynamics",
     "generalized_forces",
+    "load_preset",
     "mass_matrix",
     "mass_matrix_derivatives",
     "simulate",
+    "simulate_preset",
     "tip_pose",
+    "write_trajectory",
 ]

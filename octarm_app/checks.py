@@ -15,7 +15,7 @@ import numpy as np
 
 from .model import coriolis_matrix, mass_matrix
 from .params import ArmParams
-from .simulate import Trajectory
+from .trajectory import Trajectory
 
 
 def mass_matrix_rate_fd(q, qd, params: ArmParams) -> np.ndarray:

@@ -29,9 +29,13 @@ import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from ._version import __version__
+from .checks import check_trajectory
 from .inputs import InvalidCommandError, check_preset_fits
-from .io.presets import DEFAULT_PRESET, METHODS, Preset, PresetError, load_preset, preset_names
-from .io.trajectory_csv import sidecar_path
+from .io.presets import DEFAULT_PRESET, METHODS, PresetError, load_preset, preset_names
+from .io.trajectory_csv import sidecar_path, verify_trajectory_files, write_trajectory
+from .preset import Preset
+from .simulate import SimulationError, simulate_preset
 
 PROG = "octarm-app"
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
@@ -114,8 +118,6 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         epilog="Run 'octarm-app COMMAND --help' for a command's options.",
     )
-    from . import __version__
-
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     _add_serve_options(parser, suppress=False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -218,13 +220,11 @@ class _Progress:
 
 def _run(preset: Preset, args: argparse.Namespace):
     """Simulate the preset with the command's overrides; returns (trajectory, error or None)."""
-    from .simulate import SimulationError
-
     t_end = args.t_end if args.t_end is not None else preset.t_end
     progress = _Progress(t_end, preset.name, enabled=not args.no_progress)
     try:
         # Always pass a callback: the run goes in chunks and Ctrl-C stops it between them.
-        traj = preset.simulate(t_end=args.t_end, dt=args.dt, method=args.method, progress=progress)
+        traj = simulate_preset(preset, t_end=args.t_end, dt=args.dt, method=args.method, progress=progress)
         return traj, None
     except SimulationError as exc:
         return exc.trajectory, exc
@@ -327,7 +327,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"writing {len(traj)} samples to {out} ...", file=sys.stderr)
     with _signals_deferred() as caught:
         try:
-            traj.to_csv(out, metadata=not args.no_metadata)
+            write_trajectory(traj, out, metadata=not args.no_metadata)
         except OSError as exc:
             _error(f"{out}: cannot write: {exc.strerror or exc}")
             return EXIT_FAIL
@@ -342,8 +342,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from .checks import check_trajectory
-
     preset = _load(args.preset)
     traj, failure = _run(preset, args)
     info = traj.info
@@ -383,8 +381,6 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from .io.trajectory_csv import verify_trajectory_files
-
     path: Path = args.csv
     problems = verify_trajectory_files(path)
     if problems:

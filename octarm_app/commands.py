@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from .inputs import INPUT_SOURCE, SPEED, TAU_LIMIT, InvalidCommandError, check_params
-from .io.presets import Preset
+from .preset import Preset
 
 STEP_SECONDS = 0.01  # [s] simulated time advanced by one `Step` command
 MAX_STEP_SECONDS = 1.0  # [s] longest `Step`

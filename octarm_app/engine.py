@@ -56,15 +56,15 @@ from .commands import (
     UpdateParams,
 )
 from .inputs import NumberInput, describe, tau_inputs
-from .io.presets import Preset
 from .kernels import arm, layout
 from .kernels import integrators as ki
 from .kernels.layout import N_SAMPLE_COLUMNS, SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
 from .model import mass_matrix
 from .params import ArmParams
+from .preset import Preset
 from .recorder import Recorder
 from .schedule import Schedule
-from .simulate import Trajectory, describe_status
+from .trajectory import Trajectory, describe_status
 
 __all__ = [  # the command classes are re-exported: `engine.SetTau(...)` reads well at call sites
     *commands.__all__,

@@ -13,7 +13,8 @@ from .kernels import arm
 from .params import ArmParams
 
 
-def _vector6(name: str, value) -> np.ndarray:
+def vector6(name: str, value) -> np.ndarray:
+    """``value`` as 6 finite floats, or a ValueError naming ``name``."""
     try:
         x = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -28,7 +29,7 @@ def _vector6(name: str, value) -> np.ndarray:
 
 def check_configuration(q, min_length: float, name: str = "q") -> np.ndarray:
     """q as a float array, or ValueError if it is not a valid configuration."""
-    q = _vector6(name, q)
+    q = vector6(name, q)
     short = q[:3] <= min_length
     if short.any():
         i = int(np.argmax(short))
@@ -45,7 +46,7 @@ def _check_params(params) -> ArmParams:
 def _terms(q, qd, params):
     params = _check_params(params)
     q = check_configuration(q, params.min_length)
-    qd = _vector6("qd", qd)
+    qd = vector6("qd", qd)
     M = np.empty((6, 6))
     h = np.empty(6)
     G = np.empty(6)
@@ -67,7 +68,7 @@ def coriolis_matrix(q, qd, params: ArmParams) -> np.ndarray:
     """V(q, q') in Christoffel form (6x6): M' - 2V is skew-symmetric (MODEL.md, Energy)."""
     params = _check_params(params)
     q = check_configuration(q, params.min_length)
-    qd = _vector6("qd", qd)
+    qd = vector6("qd", qd)
     V = np.empty((6, 6))
     arm.coriolis_kernel(q, qd, params.to_vector(), V)
     return V
@@ -96,8 +97,8 @@ def forward_dynamics(q, qd, tau, params: ArmParams) -> np.ndarray:
     """q'' from M q'' + V q' + D q' + K (q - q0) + G = tau (6) [m/s^2, 1/(m s^2)]."""
     params = _check_params(params)
     q = check_configuration(q, params.min_length)
-    qd = _vector6("qd", qd)
-    tau = _vector6("tau", tau)
+    qd = vector6("qd", qd)
+    tau = vector6("tau", tau)
     qdd = np.empty(6)
     if not arm.forward_dynamics_kernel(q, qd, tau, params.to_vector(), qdd):
         raise ValueError(f"mass matrix is not positive definite at q = {q.tolist()}")
@@ -108,7 +109,7 @@ def energy(q, qd, params: ArmParams) -> tuple[float, float]:
     """(kinetic, potential) energy [J]; potential = springs + gravity (zero at the base height)."""
     params = _check_params(params)
     q = check_configuration(q, params.min_length)
-    qd = _vector6("qd", qd)
+    qd = vector6("qd", qd)
     return arm.energy_kernel(q, qd, params.to_vector())
 
 

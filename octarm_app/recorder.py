@@ -12,7 +12,7 @@ import numpy as np
 
 from .kernels.layout import N_SAMPLE_COLUMNS, SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
 from .params import ArmParams
-from .simulate import Trajectory
+from .trajectory import Trajectory
 
 
 class Recorder:

@@ -1,4 +1,4 @@
-"""Trajectories of the arm: `simulate` and the `Trajectory` it returns.
+"""Runs of the arm: `simulate` returns a `Trajectory` (`octarm_app.trajectory`).
 
 A run holds at most `MAX_SAMPLES` (5,000,000) samples, round(t_end / dt) + 1:
 while it runs its arrays take about 0.5 kB per sample (2.5 GB at the limit),
@@ -10,19 +10,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from functools import cached_property
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
-from .kernels import arm, layout
 from .kernels import integrators as ki
+from .kernels import layout
 from .kernels.layout import METHODS
-from .model import _vector6, check_configuration
+from .model import check_configuration, vector6
 from .params import ArmParams
+from .preset import Preset
 from .schedule import Schedule
+from .trajectory import SimulationError, Trajectory, describe_status
 
 Method = Literal["rk4", "adaptive", "scipy"]
 TauInput = Schedule | Callable[[float, np.ndarray, np.ndarray], np.ndarray] | np.ndarray | list | tuple | None
@@ -33,100 +32,12 @@ DEFAULT_MAX_STEPS = 10_000_000
 MAX_SAMPLES = 5_000_000  # samples per run, round(t_end / dt) + 1
 
 
-class SimulationError(RuntimeError):
-    """A simulation stopped early; ``trajectory`` holds every valid sample up to the stop."""
-
-    def __init__(self, message: str, trajectory: Trajectory, status: int):
-        super().__init__(message)
-        self.trajectory = trajectory
-        self.status = status
-
-
-def describe_status(status: int, t: float, y: np.ndarray, params: ArmParams) -> str:
-    """A sentence that says why integration stopped near time t, and what to do."""
-    at = f"at t = {t:.6g} s"
-    if status == layout.STATUS_MIN_LENGTH:
-        i = int(np.argmin(y[:3]))
-        return (
-            f"section length d{i + 1} reached the minimum length {params.min_length} m {at}; "
-            "reset, or lower the inputs that shorten it"
-        )
-    if status == layout.STATUS_NONFINITE:
-        return f"the state stopped being finite {at}; reset, and lower the inputs or the time step"
-    if status == layout.STATUS_STEP_COLLAPSE:
-        return (
-            f"the adaptive step size collapsed {at}; "
-            "the dynamics are too stiff here: lower the inputs or loosen rtol/atol"
-        )
-    if status == layout.STATUS_STEP_BUDGET:
-        return (
-            f"the adaptive integrator used its step budget (max_steps) {at}; "
-            "the dynamics are stiff here: raise max_steps, loosen rtol/atol, or lower the inputs"
-        )
-    if status == layout.STATUS_NOT_SPD:
-        return f"the mass matrix stopped being positive definite {at}; reset, and lower the inputs"
-    return "ok"
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """Samples of a run: t (n,) [s], q (n, 6), qd (n, 6), tau (n, 6).
-
-    ``info`` records how it was made (method, dt, tolerances, step counts,
-    the input schedule) for the CSV sidecar. ``outputs`` (n, 5) may carry the
-    tip pose and energies computed when the samples were taken (the browser
-    app does this, since its parameters can change during a run); otherwise
-    they are computed from ``params`` on first use.
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    tau: np.ndarray
-    params: ArmParams
-    info: dict = field(default_factory=dict)
-    outputs: np.ndarray | None = field(default=None, repr=False)
-
-    def __len__(self) -> int:
-        return self.t.shape[0]
-
-    @cached_property
-    def _outputs(self) -> np.ndarray:
-        if self.outputs is not None:
-            return self.outputs
-        out = np.empty((len(self), 5))
-        arm.trajectory_outputs_kernel(
-            np.ascontiguousarray(self.q), np.ascontiguousarray(self.qd), self.params.to_vector(), out
-        )
-        return out
-
-    @property
-    def tip(self) -> np.ndarray:
-        """(n, 3): tip x [m], tip z [m], tip heading [rad]."""
-        return self._outputs[:, :3]
-
-    @property
-    def kinetic_energy(self) -> np.ndarray:
-        return self._outputs[:, 3]
-
-    @property
-    def potential_energy(self) -> np.ndarray:
-        """Springs + gravity [J]."""
-        return self._outputs[:, 4]
-
-    def to_csv(self, path: str | Path, metadata: bool = True) -> Path:
-        """Write the CSV (format in README, "CSV format") and its JSON sidecar; returns the CSV path."""
-        from .io.trajectory_csv import write_trajectory
-
-        return write_trajectory(self, path, metadata=metadata)
-
-
 def _as_schedule(tau: TauInput) -> Schedule | Callable:
     if tau is None:
         return Schedule()
     if isinstance(tau, Schedule) or callable(tau):
         return tau
-    return Schedule.constant(_vector6("tau", tau))
+    return Schedule.constant(vector6("tau", tau))
 
 
 def _time_grid(t_end: float, dt: float) -> np.ndarray:
@@ -217,7 +128,7 @@ def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_
     for a, b in zip(edges[:-1], edges[1:]):
 
         def fun(t, y, b=b):
-            if not ki._rhs(t, np.ascontiguousarray(y), pvec, schedule_table, t >= b, tau, ydot, *scratch):
+            if not ki.state_rate(t, np.ascontiguousarray(y), pvec, schedule_table, t >= b, tau, ydot, *scratch):
                 raise _NotPositiveDefiniteError
             return ydot.copy()
 
@@ -291,7 +202,7 @@ def simulate(
         if not isinstance(x, (int, float)) or not x > 0:
             raise ValueError(f"{name} must be > 0, got {x!r}")
     q0 = check_configuration(q0, params.min_length, "q0")
-    qd0 = np.zeros(6) if qd0 is None else _vector6("qd0", qd0)
+    qd0 = np.zeros(6) if qd0 is None else vector6("qd0", qd0)
     t_grid = _time_grid(t_end, dt)
     schedule = _as_schedule(tau)
     pvec = params.to_vector()
@@ -314,7 +225,7 @@ def simulate(
         no_breaks = np.empty(0)
 
         def run_piece(y, grid):  # the callable's value held over one output interval
-            tau_held = _vector6(f"tau({grid[0]:.6g} s)", schedule(grid[0], y[:6].copy(), y[6:].copy()))
+            tau_held = vector6(f"tau({grid[0]:.6g} s)", schedule(grid[0], y[:6].copy(), y[6:].copy()))
             return _run_table(
                 method, y, grid, Schedule.constant(tau_held).table, no_breaks, pvec, rtol, atol, max_steps
             )
@@ -322,7 +233,7 @@ def simulate(
         chunk = 1
     written, status, out_y, out_tau, stats = _run_in_chunks(run_piece, y0, t_grid, chunk, progress)
     if status == layout.STATUS_OK and not isinstance(schedule, Schedule):
-        out_tau[-1] = _vector6("tau", schedule(t_grid[-1], out_y[-1, :6].copy(), out_y[-1, 6:].copy()))
+        out_tau[-1] = vector6("tau", schedule(t_grid[-1], out_y[-1, :6].copy(), out_y[-1, 6:].copy()))
     info.update(steps=int(stats[0]), rejected_steps=int(stats[1]), rhs_evaluations=int(stats[2]))
     traj = Trajectory(
         t=t_grid[:written].copy(),
@@ -362,3 +273,22 @@ def _run_in_chunks(run_piece, y0, t_grid, chunk, progress):
         if progress is not None:
             progress(float(t_grid[b]), float(t_grid[-1]))
     return n, layout.STATUS_OK, out_y, out_tau, stats
+
+
+def simulate_preset(
+    preset: Preset, t_end: float | None = None, dt: float | None = None, method: Method | None = None, **kw
+) -> Trajectory:
+    """Run a preset's scenario (optionally with another t_end, dt or method); returns a `Trajectory`.
+
+    Other keywords (rtol, atol, max_steps, progress) go to `simulate`.
+    """
+    return simulate(
+        preset.params,
+        preset.q0,
+        preset.qd0,
+        tau=preset.schedule,
+        t_end=preset.t_end if t_end is None else t_end,
+        dt=preset.dt if dt is None else dt,
+        method=preset.method if method is None else method,
+        **kw,
+    )

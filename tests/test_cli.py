@@ -21,6 +21,7 @@ import pytest
 from octarm_app import cli
 from octarm_app.io.presets import DEFAULT_PRESET, load_preset, preset_dir, preset_names
 from octarm_app.io.trajectory_csv import COLUMNS, read_trajectory_csv, trajectory_table
+from octarm_app.simulate import simulate_preset
 
 SUBCOMMANDS = ("serve", "presets", "simulate", "check", "verify")
 
@@ -187,7 +188,7 @@ def test_csv_round_trips_to_the_last_bit(tmp_path, capsys):
     assert cli.main(["simulate", "paper_bend_extend", "-o", str(out), "--t-end", "2", "--no-progress"]) == 0
     assert "wrote" in capsys.readouterr().out
     expected = trajectory_table(
-        load_preset("paper_bend_extend").simulate(t_end=2.0, progress=lambda *a: None)
+        simulate_preset(load_preset("paper_bend_extend"), t_end=2.0, progress=lambda *a: None)
     )
     header = out.read_text().splitlines()[0]
     assert header.split(",") == list(COLUMNS)
@@ -217,8 +218,8 @@ def test_simulate_overrides_method_and_dt(tmp_path):
         "adaptive",
     ]
     assert cli.main([*argv, "--no-metadata"]) == 0
-    expected = load_preset("straight_start").simulate(
-        t_end=1.0, dt=0.01, method="adaptive", progress=lambda *a: None
+    expected = simulate_preset(
+        load_preset("straight_start"), t_end=1.0, dt=0.01, method="adaptive", progress=lambda *a: None
     )
     assert np.array_equal(np.loadtxt(out, delimiter=",", skiprows=1), trajectory_table(expected))
     assert not out.with_suffix(".json").exists()
@@ -341,12 +342,10 @@ def test_check_unknown_preset_exits_2(capsys):
 
 
 def test_unwritable_output_is_a_one_line_error(tmp_path, monkeypatch, capsys):
-    from octarm_app.simulate import Trajectory
-
-    def refuse(self, path, metadata=True):
+    def refuse(traj, path, metadata=True):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(Trajectory, "to_csv", refuse)
+    monkeypatch.setattr(cli, "write_trajectory", refuse)
     out = tmp_path / "x.csv"
     assert cli.main(["simulate", "paper_step_extension", "-o", str(out), "--t-end", "0.1"]) == 1
     err = capsys.readouterr().err
@@ -414,16 +413,14 @@ def test_sigterm_in_process_leaves_the_old_file_and_restores_the_handler(tmp_pat
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_signal_while_writing_is_held_until_the_files_are_complete(tmp_path, monkeypatch, capsys, sig, code):
-    from octarm_app.simulate import Trajectory
+    write = cli.write_trajectory
 
-    to_csv = Trajectory.to_csv
-
-    def signalled_to_csv(self, path, metadata=True):
+    def signalled_write(traj, path, metadata=True):
         os.kill(os.getpid(), sig)
         time.sleep(0.1)  # a handler that raised would have done so by now
-        return to_csv(self, path, metadata=metadata)
+        return write(traj, path, metadata=metadata)
 
-    monkeypatch.setattr(Trajectory, "to_csv", signalled_to_csv)
+    monkeypatch.setattr(cli, "write_trajectory", signalled_write)
     out = tmp_path / "out.csv"
     assert (
         cli.main(["simulate", "paper_step_extension", "-o", str(out), "--t-end", "0.5", "--no-progress"])

@@ -18,6 +18,7 @@ import pytest
 import octarm_app as oa
 from octarm_app import Schedule, Segment
 from octarm_app.io import trajectory_csv as tcsv
+from octarm_app.io.trajectory_csv import write_trajectory
 
 # The documented column list (README, "CSV format"), spelled out (not taken from the package).
 EXPECTED_COLUMNS = (
@@ -74,8 +75,8 @@ def test_columns_constant_matches_the_format():
 
 
 def test_csv_round_trip_is_bit_exact(traj, tmp_path):
-    """to_csv, then numpy.genfromtxt(names=True): exactly the columns, values equal to the last bit."""
-    path = traj.to_csv(tmp_path / "out.csv")
+    """write_trajectory, then numpy.genfromtxt(names=True): the columns, values equal to the last bit."""
+    path = write_trajectory(traj, tmp_path / "out.csv")
     assert path == tmp_path / "out.csv"
     data = np.genfromtxt(path, names=True, delimiter=",")
     assert list(data.dtype.names) == EXPECTED_COLUMNS
@@ -93,7 +94,7 @@ def test_csv_round_trip_is_bit_exact(traj, tmp_path):
 def test_csv_round_trip_with_pandas(traj, tmp_path):
     """The same file read by pandas.read_csv with no options, to the last bit (pandas >= 3 parses exactly)."""
     pd = pytest.importorskip("pandas", minversion="3.0")
-    path = traj.to_csv(tmp_path / "out.csv")
+    path = write_trajectory(traj, tmp_path / "out.csv")
     df = pd.read_csv(path)
     assert list(df.columns) == EXPECTED_COLUMNS
     for name, arr in _expected_arrays(traj).items():
@@ -105,7 +106,7 @@ def test_sidecar_json(traj, tmp_path):
 
     The recorded params and schedule rebuild equal objects (enough to reproduce the run).
     """
-    path = traj.to_csv(tmp_path / "out.csv")
+    path = write_trajectory(traj, tmp_path / "out.csv")
     side = tmp_path / "out.json"
     assert tcsv.sidecar_path(path) == side
     assert side.exists()
@@ -124,7 +125,7 @@ def test_sidecar_json(traj, tmp_path):
 
 
 def test_no_sidecar_when_metadata_false(traj, tmp_path):
-    traj.to_csv(tmp_path / "out.csv", metadata=False)
+    write_trajectory(traj, tmp_path / "out.csv", metadata=False)
     assert sorted(os.listdir(tmp_path)) == ["out.csv"]
 
 
@@ -190,11 +191,11 @@ def test_interrupted_csv_write_leaves_no_partial_or_temp_file(traj, tmp_path, mo
     path = tmp_path / "out.csv"
     if existing:
         old = oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3)
-        old.to_csv(path, metadata=False)
+        write_trajectory(old, path, metadata=False)
         good = path.read_bytes()
     monkeypatch.setattr(tcsv, "os", _interrupting_os(1, mode))
     with pytest.raises(KeyboardInterrupt):
-        traj.to_csv(path, metadata=False)
+        write_trajectory(traj, path, metadata=False)
     monkeypatch.undo()
     if existing:
         assert sorted(os.listdir(tmp_path)) == ["out.csv"]
@@ -208,11 +209,11 @@ def test_interrupted_sidecar_write_keeps_existing_pair(traj, tmp_path, monkeypat
     """Interrupted while writing the sidecar (written second): both old files intact, no temp files."""
     path = tmp_path / "out.csv"
     old = oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3)
-    old.to_csv(path)
+    write_trajectory(old, path)
     good_csv, good_json = path.read_bytes(), (tmp_path / "out.json").read_bytes()
     monkeypatch.setattr(tcsv, "os", _interrupting_os(2, mode))
     with pytest.raises(KeyboardInterrupt):
-        traj.to_csv(path)
+        write_trajectory(traj, path)
     monkeypatch.undo()
     assert sorted(os.listdir(tmp_path)) == ["out.csv", "out.json"]
     assert path.read_bytes() == good_csv
@@ -229,11 +230,11 @@ def test_interrupted_csv_write_keeps_csv_and_sidecar_consistent(traj, tmp_path, 
     before = {}
     if existing:
         old = oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3)
-        old.to_csv(path)
+        write_trajectory(old, path)
         before = {name: (tmp_path / name).read_bytes() for name in ("out.csv", "out.json")}
     monkeypatch.setattr(tcsv, "os", _interrupting_os(1, "write"))  # the first of the two files
     with pytest.raises(KeyboardInterrupt):
-        traj.to_csv(path)
+        write_trajectory(traj, path)
     monkeypatch.undo()
     after = {name: (tmp_path / name).read_bytes() for name in os.listdir(tmp_path)}
     assert after == before
@@ -367,7 +368,7 @@ def test_csv_digest_counts_complete_data_rows_fed_in_any_pieces():
 
 
 def test_sidecar_records_the_csv_name_rows_and_sha256(traj, tmp_path):
-    path = traj.to_csv(tmp_path / "run 1.csv")
+    path = write_trajectory(traj, tmp_path / "run 1.csv")
     meta = json.loads((tmp_path / "run 1.json").read_text())
     data = path.read_bytes()
     assert meta["csv"] == {
@@ -418,14 +419,14 @@ def _replace_one_digit(path):
 
 
 def test_verify_reports_a_changed_value(traj, tmp_path):
-    path = traj.to_csv(tmp_path / "out.csv")
+    path = write_trajectory(traj, tmp_path / "out.csv")
     _replace_one_digit(path)
     problems = tcsv.verify_trajectory_files(path)
     assert len(problems) == 1 and "SHA-256" in problems[0], problems
 
 
 def test_verify_reports_a_missing_row(traj, tmp_path):
-    path = traj.to_csv(tmp_path / "out.csv")
+    path = write_trajectory(traj, tmp_path / "out.csv")
     lines = path.read_bytes().splitlines(keepends=True)
     path.write_bytes(b"".join(lines[:-1]))
     problems = tcsv.verify_trajectory_files(path)
@@ -434,7 +435,7 @@ def test_verify_reports_a_missing_row(traj, tmp_path):
 
 
 def test_verify_reports_a_missing_sidecar_and_a_missing_csv(traj, tmp_path):
-    path = traj.to_csv(tmp_path / "out.csv", metadata=False)
+    path = write_trajectory(traj, tmp_path / "out.csv", metadata=False)
     [problem] = tcsv.verify_trajectory_files(path)
     assert "no sidecar" in problem and "out.json" in problem
     problems = tcsv.verify_trajectory_files(tmp_path / "other.csv")
@@ -442,7 +443,7 @@ def test_verify_reports_a_missing_sidecar_and_a_missing_csv(traj, tmp_path):
 
 
 def test_verify_reports_a_sidecar_that_names_another_file(traj, tmp_path):
-    traj.to_csv(tmp_path / "a.csv")
+    write_trajectory(traj, tmp_path / "a.csv")
     os.rename(tmp_path / "a.csv", tmp_path / "b.csv")
     os.rename(tmp_path / "a.json", tmp_path / "b.json")
     [problem] = tcsv.verify_trajectory_files(tmp_path / "b.csv")
@@ -450,7 +451,7 @@ def test_verify_reports_a_sidecar_that_names_another_file(traj, tmp_path):
 
 
 def test_verify_reports_a_sidecar_without_checksum(traj, tmp_path):
-    path = traj.to_csv(tmp_path / "out.csv")
+    path = write_trajectory(traj, tmp_path / "out.csv")
     side = tmp_path / "out.json"
     meta = json.loads(side.read_text())
     del meta["csv"]
@@ -464,7 +465,7 @@ def test_verify_reports_a_sidecar_without_checksum(traj, tmp_path):
 
 def test_gzip_csv_pair(traj, tmp_path):
     """out.csv.gz holds the same bytes compressed; its sidecar is out.json and hashes the plain bytes."""
-    path = traj.to_csv(tmp_path / "out.csv.gz")
+    path = write_trajectory(traj, tmp_path / "out.csv.gz")
     assert sorted(os.listdir(tmp_path)) == ["out.csv.gz", "out.json"]
     assert tcsv.sidecar_path(path) == tmp_path / "out.json"
     plain = gzip.decompress(path.read_bytes())
@@ -514,13 +515,13 @@ def test_interrupted_between_the_two_renames_verify_reveals_it(traj, tmp_path, m
     path = tmp_path / "out.csv"
     side = tmp_path / "out.json"
     if existing:
-        oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3).to_csv(path)
+        write_trajectory(oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3), path)
         old_json = side.read_bytes()
         assert tcsv.verify_trajectory_files(path) == []
     proxy, calls = _os_failing_replace(2)
     monkeypatch.setattr(tcsv, "os", proxy)
     with pytest.raises(KeyboardInterrupt):
-        traj.to_csv(path)
+        write_trajectory(traj, path)
     monkeypatch.undo()
     assert [Path(c).name for c in calls] == ["out.csv", "out.json"]
     # the new CSV is in place, complete; no temporary file is left
@@ -538,21 +539,21 @@ def test_interrupted_between_the_two_renames_verify_reveals_it(traj, tmp_path, m
 
 def test_no_metadata_removes_an_older_sidecar(traj, tmp_path):
     path = tmp_path / "out.csv"
-    oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3).to_csv(path)
+    write_trajectory(oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3), path)
     assert sorted(os.listdir(tmp_path)) == ["out.csv", "out.json"]
-    traj.to_csv(path, metadata=False)
+    write_trajectory(traj, path, metadata=False)
     assert sorted(os.listdir(tmp_path)) == ["out.csv"]
     assert path.read_bytes() == tcsv.csv_bytes(traj)
 
 
 def test_no_metadata_removes_the_old_sidecar_before_the_new_csv_is_renamed(traj, tmp_path, monkeypatch):
     path = tmp_path / "out.csv"
-    oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3).to_csv(path)
+    write_trajectory(oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3), path)
     old_csv = path.read_bytes()
     proxy, calls = _os_failing_replace(1)  # stop at the CSV's rename
     monkeypatch.setattr(tcsv, "os", proxy)
     with pytest.raises(KeyboardInterrupt):
-        traj.to_csv(path, metadata=False)
+        write_trajectory(traj, path, metadata=False)
     monkeypatch.undo()
     assert sorted(os.listdir(tmp_path)) == ["out.csv"]  # no temporary file, the sidecar already gone
     assert path.read_bytes() == old_csv

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from octarm_app import ArmParams, Schedule, Segment, generalized_forces, simulate
+from octarm_app import ArmParams, Schedule, Segment, generalized_forces, simulate, simulate_preset
 from octarm_app.checks import check_trajectory
 from octarm_app.io.presets import (
     DEFAULT_PRESET,
@@ -40,7 +40,7 @@ _runs: dict[str, object] = {}
 def run(name: str):
     """The preset's full run, computed once per test session."""
     if name not in _runs:
-        _runs[name] = load_preset(name).simulate()
+        _runs[name] = simulate_preset(load_preset(name))
     return _runs[name]
 
 

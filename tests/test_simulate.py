@@ -367,7 +367,7 @@ class _AbortError(Exception):
 def test_scipy_path_stops_at_the_domain_boundary(monkeypatch):
     """method="scipy" stops integrating soon after a section reaches min_length.
 
-    The model is evaluated through octarm_app.kernels.integrators._rhs; a wrapper
+    The model is evaluated through octarm_app.kernels.integrators.state_rate; a wrapper
     counts evaluations at states with some d_i <= min_length (outside the model's
     domain). A terminal event needs at most a few steps' stages there (<= 1000);
     the wrapper aborts the run after 20000 such evaluations so that the test
@@ -378,7 +378,7 @@ def test_scipy_path_stops_at_the_domain_boundary(monkeypatch):
     from octarm_app.kernels import integrators as ki
 
     p = oa.ArmParams(mass=1.0, radius=0.03)
-    real = ki._rhs
+    real = ki.state_rate
     outside = [0]
 
     def counting_rhs(t, y, *rest):
@@ -388,7 +388,7 @@ def test_scipy_path_stops_at_the_domain_boundary(monkeypatch):
                 raise _AbortError(f"{outside[0]} evaluations outside the domain, d = {y[:3]}")
         return real(t, y, *rest)
 
-    monkeypatch.setattr(ki, "_rhs", counting_rhs)
+    monkeypatch.setattr(ki, "state_rate", counting_rhs)
     with pytest.raises(SimulationError) as exc:
         oa.simulate(p, PAPER_Q0, None, COLLAPSE_TAU, t_end=2.0, dt=1e-3, method="scipy", rtol=1e-8)
     assert exc.value.status == layout.STATUS_MIN_LENGTH

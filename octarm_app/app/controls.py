@@ -38,7 +38,7 @@ from ..inputs import (
     NumberInput,
 )
 from ..io.downloads import csv_gz_bytes, run_zip_bytes
-from ..io.presets import Preset
+from ..preset import Preset
 from . import firewall
 
 log = logging.getLogger(__name__)

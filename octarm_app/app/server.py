@@ -24,8 +24,9 @@ import viser
 
 from .. import engine as eng
 from ..inputs import InvalidCommandError, check_preset_fits
-from ..io.presets import DEFAULT_PRESET, Preset, PresetError, list_presets, load_preset
+from ..io.presets import DEFAULT_PRESET, PresetError, list_presets, load_preset
 from ..kernels.layout import SAMPLE_Q, SAMPLE_T, SAMPLE_TAU
+from ..preset import Preset
 from .controls import ControlPanel
 from .readouts import format_readouts, format_status
 from .scene import SECTION_COLORS, ArmScene

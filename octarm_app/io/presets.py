@@ -43,7 +43,7 @@ import math
 import os
 import re
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -52,7 +52,9 @@ import numpy as np
 from msgspec import UNSET, Meta, UnsetType
 
 from ..kernels.layout import CHANNEL_NAMES, METHODS
+from ..model import mass_matrix
 from ..params import ArmParams
+from ..preset import Preset
 from ..schedule import KIND_CODES, Schedule, Segment
 from ..simulate import MAX_SAMPLES
 
@@ -374,43 +376,6 @@ def _check_description(ctx: _Context, text: str) -> str:
 # --------------------------------------------------------------------------- presets
 
 
-@dataclass(frozen=True, eq=False)
-class Preset:
-    """A scenario read from a preset file (all SI units).
-
-    tau_range: six slider half-ranges, slider i going from -tau_range[i] to
-    +tau_range[i] [N for tau1-3, N m^2 for tau4-6].
-    source: the file's path, or "builtin:NAME" for a shipped preset.
-    """
-
-    name: str
-    description: str
-    params: ArmParams
-    q0: np.ndarray
-    qd0: np.ndarray
-    t_end: float
-    dt: float
-    method: str
-    schedule: Schedule
-    tau_range: tuple[float, ...]
-    source: str
-
-    def simulate(self, t_end: float | None = None, dt: float | None = None, method: str | None = None, **kw):
-        """Run the scenario (optionally with another t_end, dt or method); returns a `Trajectory`."""
-        from ..simulate import simulate
-
-        return simulate(
-            self.params,
-            self.q0,
-            self.qd0,
-            tau=self.schedule,
-            t_end=self.t_end if t_end is None else t_end,
-            dt=self.dt if dt is None else dt,
-            method=self.method if method is None else method,
-            **kw,
-        )
-
-
 def _default_tau_range(params: ArmParams, q0: np.ndarray, schedule: Schedule) -> tuple[float, ...]:
     """Slider half-ranges when a file has no [sliders] table.
 
@@ -433,8 +398,6 @@ def _default_tau_range(params: ArmParams, q0: np.ndarray, schedule: Schedule) ->
     for group in (range(0, 3), range(3, 6)):
         fill = max(out[i] for i in group)
         if fill == 0.0:
-            from ..model import mass_matrix
-
             accel = 0.05 if group.start == 0 else 1.0
             diag = np.diag(mass_matrix(q0, params))
             fill = float(max(diag[i] for i in group)) * accel

@@ -37,12 +37,12 @@ import numpy as np
 
 # No import cycle: octarm_app/__init__ never imports this module, so the
 # package (and its __version__) is complete before this line runs.
-from .. import __version__
+from .._version import __version__
 from ..kernels.layout import SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
 
 if TYPE_CHECKING:
     from ..params import ArmParams
-    from ..simulate import Trajectory
+    from ..trajectory import Trajectory
 
 FORMAT_VERSION = 1
 STATE = STATE_NAMES

@@ -79,7 +79,7 @@ def state_status(y, pvec):
 
 
 @njit(cache=True, nogil=True)
-def _rhs(t, y, pvec, table, left, tau, ydot, M, h, G, rhs):
+def state_rate(t, y, pvec, table, left, tau, ydot, M, h, G, rhs):
     """y' = [q', q''] at time t (inputs from the left if ``left``); False if M is not positive definite."""
     tau_at(t, table, tau, left)
     for j in range(N_DOF):
@@ -115,16 +115,16 @@ def rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau):
     for n in range(n_steps):
         t = t_grid[n]
         dt = t_grid[n + 1] - t
-        ok = _rhs(t, y, pvec, table, False, tau, k1, M, h, G, rhs)
+        ok = state_rate(t, y, pvec, table, False, tau, k1, M, h, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k1[j]
-        ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, False, tau, k2, M, h, G, rhs)
+        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, False, tau, k2, M, h, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k2[j]
-        ok &= _rhs(t + 0.5 * dt, ytmp, pvec, table, False, tau, k3, M, h, G, rhs)
+        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, False, tau, k3, M, h, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + dt * k3[j]
-        ok &= _rhs(t_grid[n + 1], ytmp, pvec, table, True, tau, k4, M, h, G, rhs)
+        ok &= state_rate(t_grid[n + 1], ytmp, pvec, table, True, tau, k4, M, h, G, rhs)
         if not ok:
             return n + 1, STATUS_NOT_SPD
         for j in range(N_STATE):
@@ -227,7 +227,7 @@ def dp54_advance(
     status = state_status(y, pvec)
     if status != STATUS_OK:
         return 1, status
-    if not _rhs(t, y, pvec, table, False, tau, k[0], M, h, G, rhs):
+    if not state_rate(t, y, pvec, table, False, tau, k[0], M, h, G, rhs):
         return 1, STATUS_NOT_SPD
     n_f += 1
     step = step_io[0]
@@ -255,7 +255,7 @@ def dp54_advance(
                     acc += step_now * _A[s, r] * k[r, j]
                 ytmp[j] = acc
             # Stages at the step's end (c = 1) see the input from the left.
-            ok &= _rhs(t + _C[s] * step_now, ytmp, pvec, table, _C[s] == 1.0, tau, k[s], M, h, G, rhs)
+            ok &= state_rate(t + _C[s] * step_now, ytmp, pvec, table, _C[s] == 1.0, tau, k[s], M, h, G, rhs)
         n_f += 6
         # ytmp now holds the 5th-order solution (the last stage point, FSAL).
         err = 0.0
@@ -306,7 +306,7 @@ def dp54_advance(
         if i_break < breaks.shape[0] and t >= breaks[i_break]:
             while i_break < breaks.shape[0] and breaks[i_break] <= t:
                 i_break += 1
-            _rhs(t, y, pvec, table, False, tau, k[0], M, h, G, rhs)  # the input jumps here
+            state_rate(t, y, pvec, table, False, tau, k[0], M, h, G, rhs)  # the input jumps here
             n_f += 1
         factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**-0.2)
         # A step shortened to land on a break says nothing about the next one.

@@ -1,0 +1,32 @@
+"""A scenario: `Preset`, what a preset file holds once read and checked (`io.presets`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import ArmParams
+from .schedule import Schedule
+
+
+@dataclass(frozen=True, eq=False)
+class Preset:
+    """A scenario read from a preset file (all SI units).
+
+    tau_range: six slider half-ranges, slider i going from -tau_range[i] to
+    +tau_range[i] [N for tau1-3, N m^2 for tau4-6].
+    source: the file's path, or "builtin:NAME" for a shipped preset.
+    """
+
+    name: str
+    description: str
+    params: ArmParams
+    q0: np.ndarray
+    qd0: np.ndarray
+    t_end: float
+    dt: float
+    method: str
+    schedule: Schedule
+    tau_range: tuple[float, ...]
+    source: str

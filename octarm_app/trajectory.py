@@ -1,0 +1,98 @@
+"""The result of a run: `Trajectory` (samples and how they were made), and why a run stopped.
+
+Plain data, below the integrators and the file formats: `simulate` and the
+live engine make trajectories, `io.trajectory_csv.write_trajectory` writes
+them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .kernels import arm, layout
+from .params import ArmParams
+
+
+class SimulationError(RuntimeError):
+    """A simulation stopped early; ``trajectory`` holds every valid sample up to the stop."""
+
+    def __init__(self, message: str, trajectory: Trajectory, status: int):
+        super().__init__(message)
+        self.trajectory = trajectory
+        self.status = status
+
+
+def describe_status(status: int, t: float, y: np.ndarray, params: ArmParams) -> str:
+    """A sentence that says why integration stopped near time t, and what to do."""
+    at = f"at t = {t:.6g} s"
+    if status == layout.STATUS_MIN_LENGTH:
+        i = int(np.argmin(y[:3]))
+        return (
+            f"section length d{i + 1} reached the minimum length {params.min_length} m {at}; "
+            "reset, or lower the inputs that shorten it"
+        )
+    if status == layout.STATUS_NONFINITE:
+        return f"the state stopped being finite {at}; reset, and lower the inputs or the time step"
+    if status == layout.STATUS_STEP_COLLAPSE:
+        return (
+            f"the adaptive step size collapsed {at}; "
+            "the dynamics are too stiff here: lower the inputs or loosen rtol/atol"
+        )
+    if status == layout.STATUS_STEP_BUDGET:
+        return (
+            f"the adaptive integrator used its step budget (max_steps) {at}; "
+            "the dynamics are stiff here: raise max_steps, loosen rtol/atol, or lower the inputs"
+        )
+    if status == layout.STATUS_NOT_SPD:
+        return f"the mass matrix stopped being positive definite {at}; reset, and lower the inputs"
+    return "ok"
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples of a run: t (n,) [s], q (n, 6), qd (n, 6), tau (n, 6).
+
+    ``info`` records how it was made (method, dt, tolerances, step counts,
+    the input schedule) for the CSV sidecar. ``outputs`` (n, 5) may carry the
+    tip pose and energies computed when the samples were taken (the browser
+    app does this, since its parameters can change during a run); otherwise
+    they are computed from ``params`` on first use.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    params: ArmParams
+    info: dict = field(default_factory=dict)
+    outputs: np.ndarray | None = field(default=None, repr=False)
+
+    def __len__(self) -> int:
+        return self.t.shape[0]
+
+    @cached_property
+    def _outputs(self) -> np.ndarray:
+        if self.outputs is not None:
+            return self.outputs
+        out = np.empty((len(self), 5))
+        arm.trajectory_outputs_kernel(
+            np.ascontiguousarray(self.q), np.ascontiguousarray(self.qd), self.params.to_vector(), out
+        )
+        return out
+
+    @property
+    def tip(self) -> np.ndarray:
+        """(n, 3): tip x [m], tip z [m], tip heading [rad]."""
+        return self._outputs[:, :3]
+
+    @property
+    def kinetic_energy(self) -> np.ndarray:
+        return self._outputs[:, 3]
+
+    @property
+    def potential_energy(self) -> np.ndarray:
+        """Springs + gravity [J]."""
+        return self._outputs[:, 4]
