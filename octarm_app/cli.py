@@ -32,7 +32,7 @@ from pathlib import Path
 from ._version import __version__
 from .checks import check_trajectory
 from .inputs import InvalidCommandError, check_preset_fits
-from .io.presets import DEFAULT_PRESET, METHODS, PresetError, load_preset, preset_names
+from .io.presets import DEFAULT_PRESET, METHODS, PresetError, load_preset, preset_dir, preset_names
 from .io.trajectory_csv import sidecar_path, verify_trajectory_files, write_trajectory
 from .preset import Preset
 from .simulate import SimulationError, simulate_preset
@@ -277,6 +277,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except InvalidCommandError as exc:
         raise UsageError(str(exc)) from None
     try:
+        # deferred: the UI (viser and its web client) loads only for `serve`, never for a headless run
         from octarm_app.app import serve
     except ImportError as exc:
         print(f"{PROG}: the browser app is not available: {exc}", file=sys.stderr)
@@ -298,8 +299,6 @@ def cmd_presets(args: argparse.Namespace) -> int:
     for p in presets:
         line = f"{p.name:<{width}}  {p.description}"
         if args.paths:
-            from .io.presets import preset_dir
-
             line += f"  [{preset_dir() / (p.name + '.toml')}]"
         print(line)
     return EXIT_OK

@@ -59,7 +59,7 @@ from .inputs import NumberInput, describe, tau_inputs
 from .kernels import arm, layout
 from .kernels import integrators as ki
 from .kernels.layout import N_SAMPLE_COLUMNS, SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
-from .model import mass_matrix
+from .model import backbone, mass_matrix, section_samples
 from .params import ArmParams
 from .preset import Preset
 from .recorder import Recorder
@@ -649,7 +649,6 @@ def warm_up(progress=None) -> None:
     kernels cannot drift from what the live app uses. ``progress(fraction,
     what)`` is called between the stages.
     """
-    from .model import backbone, section_samples
 
     def say(fraction: float, what: str) -> None:
         if progress is not None:

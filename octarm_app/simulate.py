@@ -128,7 +128,9 @@ def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_
     for a, b in zip(edges[:-1], edges[1:]):
 
         def fun(t, y, b=b):
-            if not ki.state_rate(t, np.ascontiguousarray(y), pvec, schedule_table, t >= b, tau, ydot, *scratch):
+            if not ki.state_rate(
+                t, np.ascontiguousarray(y), pvec, schedule_table, t >= b, tau, ydot, *scratch
+            ):
                 raise _NotPositiveDefiniteError
             return ydot.copy()
 

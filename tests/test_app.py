@@ -1,4 +1,4 @@
-"""The browser app without a browser: layering, binding, readouts."""
+"""The browser app without a browser: binding, start-up, readouts, signals (layering: test_architecture)."""
 
 from __future__ import annotations
 
@@ -8,19 +8,6 @@ import time
 import urllib.request
 
 import pytest
-
-
-def test_model_and_engine_do_not_import_viser():
-    """Kernels, model, simulation and engine never depend on the UI (a fresh interpreter proves it)."""
-    code = (
-        "import sys\n"
-        "import octarm_app, octarm_app.engine, octarm_app.simulate, octarm_app.checks\n"
-        "import octarm_app.kernels.arm, octarm_app.kernels.integrators, octarm_app.io.presets\n"
-        "bad = sorted(m for m in sys.modules if m == 'viser' or m.startswith('viser.'))\n"
-        "assert not bad, bad\n"
-        "assert 'octarm_app.app' not in sys.modules\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def _listening_addresses(port: int) -> set[str]:
