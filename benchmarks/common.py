@@ -1,16 +1,37 @@
-"""Shared pieces of the benchmarks: the scenario, the targets, timing and the table."""
+"""Shared pieces of the benchmarks.
+
+- the paper's step-extension scenario and the dynamics targets (bench_dynamics.py,
+  bench_soromox.py);
+- timing (`best_time`, `interleaved_best`) and formatting (`fmt_time`, the
+  markdown `Table`, the plain `text_table`);
+- the machine: CPU model, cores, load average, versions;
+- processes: CPU times, RSS and threads through psutil, the run-queue wait from
+  schedstat, and starting and ending subprocesses.
+
+Importing this module puts the repository root on sys.path, so that the scripts
+run from a checkout where octarm_app is not installed; they import it before
+octarm_app.
+"""
 
 from __future__ import annotations
 
+import importlib
+import math
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+if str(REPO) not in sys.path:
+    sys.path.insert(1, str(REPO))
 
-from octarm_app import ArmParams
+import numpy as np  # noqa: E402
+
+from octarm_app import ArmParams  # noqa: E402
 
 # The paper's step-extension scenario (MODEL.md, "The paper's numerical experiments" 1).
 SCENARIO_PARAMS = ArmParams(mass=1.0, radius=0.03)
@@ -94,6 +115,14 @@ def interleaved_best(fns: dict, rounds: int, per_round: dict | None = None) -> d
     return best
 
 
+def log(message: str) -> None:
+    """Progress on stderr (the tables go to stdout)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------- the machine
+
+
 def cpu_model() -> str:
     """The CPU's model name from /proc/cpuinfo (or what platform knows)."""
     try:
@@ -113,6 +142,28 @@ def load_average() -> str:
         return "n/a"
 
 
+def machine_summary(usable_words: str = "usable") -> str:
+    """CPU model, logical cores (and how many this process may use), operating system."""
+    cores = os.cpu_count()
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else cores
+    return (
+        f"{cpu_model()}, {cores} logical cores ({usable} {usable_words}), "
+        f"{platform.system()} {platform.release()}"
+    )
+
+
+def versions(*modules: str) -> dict[str, str]:
+    """{"Python": ..., module: its __version__} for the named modules, in that order."""
+    found = {"Python": platform.python_version()}
+    for name in modules:
+        found[name] = importlib.import_module(name).__version__
+    return found
+
+
+def versions_line(found: dict[str, str]) -> str:
+    return ", ".join(f"{name} {version}" for name, version in found.items())
+
+
 def text_table(headers: list[str], rows: list[list[str]], title: str = "") -> str:
     """A plain-text table with aligned columns (text left, numbers right), under an optional title."""
     cells = [[str(c) for c in headers]] + [[str(c) for c in r] for r in rows]
@@ -129,3 +180,69 @@ def text_table(headers: list[str], rows: list[list[str]], title: str = "") -> st
     out += [line(cells[0]), "  ".join("-" * w for w in widths)]
     out += [line(r) for r in cells[1:]]
     return "\n".join(out)
+
+
+# ---------------------------------------------------------------- processes
+
+
+def process(pid: int | None = None):
+    """psutil's handle on a process (this one by default); psutil comes with the `bench` extra."""
+    import psutil
+
+    return psutil.Process(pid)
+
+
+def rss_bytes(pid: int | None = None) -> int:
+    """Resident memory of a process (this one by default)."""
+    return process(pid).memory_info().rss
+
+
+def cpu_seconds(proc) -> float:
+    """User + system CPU seconds of a psutil process (its own threads, not its children)."""
+    times = proc.cpu_times()
+    return times.user + times.system
+
+
+def thread_cpu_seconds(proc) -> dict[int, float]:
+    """User + system CPU seconds of each thread of a psutil process, by thread id.
+
+    These are the kernel's per-thread counters in clock ticks (10 ms): enough for
+    a window of seconds; a thread's own CPU clock (time.pthread_getcpuclockid)
+    counts nanoseconds, but only inside its own process.
+    """
+    return {t.id: t.user_time + t.system_time for t in proc.threads()}
+
+
+def run_queue_wait(tid: int, pid: int | str = "self") -> float:
+    """Seconds a thread has been runnable but waiting for a CPU (nan where there is no schedstat).
+
+    psutil has no such number: it is the second field of /proc/PID/task/TID/schedstat.
+    """
+    try:
+        return int(Path(f"/proc/{pid}/task/{tid}/schedstat").read_text().split()[1]) * 1e-9
+    except (OSError, IndexError, ValueError):
+        return math.nan
+
+
+def child_env(**extra: str) -> dict[str, str]:
+    """The environment of a benchmark's subprocess: unbuffered output, this checkout importable."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1", **extra)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH", "")]))
+    return env
+
+
+def end_process(proc: subprocess.Popen, grace: float = 30.0, terminate_first: bool = False) -> None:
+    """Let a subprocess end within ``grace`` seconds (after SIGTERM if ``terminate_first``);
+    then SIGTERM, and SIGKILL 10 s later."""
+    if terminate_first and proc.poll() is None:
+        proc.terminate()
+    try:
+        proc.wait(grace)
+        return
+    except subprocess.TimeoutExpired:
+        proc.terminate()
+    try:
+        proc.wait(10.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
