@@ -17,23 +17,22 @@ Four tables, printed as plain text to stdout (progress goes to stderr):
 4. Five protocol-level browsers (tests/viser_ws.py) edit the same sliders at
    random; time from the last edit until all of them show the engine's values.
 
-psutil is used for the memory of the process when it is installed (else /proc).
-See benchmarks/README.md, "Live engine and app".
+The process memory comes from psutil (the `bench` extra). See
+benchmarks/README.md, "Live engine and app".
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import datetime
 import gc
 import math
 import multiprocessing
 import os
-import platform
 import random
 import re
-import signal
 import subprocess
 import sys
 import tempfile
@@ -41,18 +40,20 @@ import threading
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parent
-for _path in (str(REPO), str(HERE)):  # run from a checkout even when not installed
-    if _path not in sys.path:
-        sys.path.insert(0, _path)
-
-from common import cpu_model, fmt_time, load_average, text_table  # noqa: E402
-
-try:
-    import psutil
-except ImportError:  # the /proc fallback below
-    psutil = None
+from common import (
+    REPO,
+    child_env,
+    end_process,
+    fmt_time,
+    load_average,
+    log,
+    machine_summary,
+    rss_bytes,
+    run_queue_wait,
+    text_table,
+    versions,
+    versions_line,
+)
 
 ENGINE_THREAD = "octarm-engine"
 LIVE_SECONDS = 10.0  # [s] wall time of each live-engine run
@@ -68,19 +69,7 @@ STARTUP_TARGET = 3.0  # [s] from process start to "arm live" with a warm cache
 EDITED = [f"tau_{i + 1}" for i in range(6)] + ["mass [kg]", "speed factor"]
 
 
-def log(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
-
-
 # ---------------------------------------------------------------------- process statistics
-
-
-def rss_bytes() -> int:
-    """Resident memory of this process."""
-    if psutil is not None:
-        return psutil.Process().memory_info().rss
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
 def release_memory() -> None:
@@ -100,17 +89,18 @@ def _thread(name: str) -> threading.Thread:
 
 
 def thread_cpu(name: str) -> float:
-    """CPU seconds (user + system) used so far by the running thread called ``name``."""
+    """CPU seconds (user + system) used so far by the running thread called ``name``.
+
+    Read from the thread's own CPU clock, in nanoseconds: psutil's per-thread
+    times are in clock ticks (10 ms), too coarse for the default preset's
+    ~30 ms of engine CPU per simulated second.
+    """
     return time.clock_gettime(time.pthread_getcpuclockid(_thread(name).ident))
 
 
 def thread_wait(name: str) -> float:
     """Seconds the thread called ``name`` has been runnable but waiting for a CPU (nan without schedstat)."""
-    try:
-        with open(f"/proc/self/task/{_thread(name).native_id}/schedstat") as f:
-            return int(f.read().split()[1]) * 1e-9
-    except (OSError, IndexError, ValueError):
-        return math.nan
+    return run_queue_wait(_thread(name).native_id)
 
 
 class Sampler:
@@ -155,6 +145,19 @@ def default_preset():
     return load_preset(DEFAULT_PRESET)
 
 
+@contextlib.contextmanager
+def running_engine():
+    """A started `SimEngine` of the default preset, stopped on the way out."""
+    from octarm_app import engine as eng
+
+    engine = eng.SimEngine(default_preset())
+    engine.start()
+    try:
+        yield engine
+    finally:
+        engine.stop()
+
+
 def post_all(engine, *commands) -> None:
     """Post commands, wait until applied, and fail loudly if the engine refused one."""
     before = engine.snapshot().notice_seq
@@ -192,17 +195,13 @@ def live_run(corner: bool, speed: float, seconds: float) -> dict:
     """Run the real engine thread for ``seconds`` of wall time; CPU of that thread and what it achieved."""
     from octarm_app import engine as eng
 
-    engine = eng.SimEngine(default_preset())
-    engine.start()
-    try:
+    with running_engine() as engine:
         if corner:
             post_all(engine, *corner_commands(engine))
         post_all(engine, eng.SetSpeed(speed), eng.Play())
         cpu0, q0, s0, w0 = engine_clocks(engine)
         time.sleep(seconds)
         cpu1, q1, s1, w1 = engine_clocks(engine)
-    finally:
-        engine.stop()
     sim = s1.t - s0.t
     return {
         "sim": sim,
@@ -336,12 +335,8 @@ def download_builders(engine) -> dict:
 
 
 def download_table(rounds: int = 2) -> str:
-    from octarm_app import engine as eng
-
     log("2. full-recording download")
-    engine = eng.SimEngine(default_preset())
-    engine.start()
-    try:
+    with running_engine() as engine:
         fill = fill_recorder(engine)
         snap = engine.snapshot()
         log(f"  recorder full: {snap.recorded:,} rows ({snap.t:.0f} s simulated) in {fill:.1f} s; now at 1x")
@@ -352,8 +347,6 @@ def download_table(rounds: int = 2) -> str:
             for name, build in builders.items():
                 log(f"  round {k + 1}: {name}")
                 runs[name].append(measure_download(engine, build))
-    finally:
-        engine.stop()
     worst = {
         name: {
             "seconds": min(r["seconds"] for r in rs),
@@ -391,7 +384,7 @@ def download_table(rounds: int = 2) -> str:
 
 def start_app(cache_dir: str) -> dict:
     """Start ``python -m octarm_app --port 0``; seconds to the URL line and to "arm live"; then stop it."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, PYTHONUNBUFFERED="1")
+    env = child_env(NUMBA_CACHE_DIR=cache_dir)
     started = time.monotonic()
     proc = subprocess.Popen(
         [sys.executable, "-m", "octarm_app", "--port", "0"],
@@ -416,12 +409,7 @@ def start_app(cache_dir: str) -> dict:
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     live.wait(STARTUP_TIMEOUT)
-    proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(30.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+    end_process(proc, grace=30.0, terminate_first=True)
     reader.join(5.0)
     if "live" not in seen:
         raise RuntimeError("the app did not go live:\n" + "\n".join(seen["lines"][-20:]))
@@ -577,24 +565,11 @@ def clients_table() -> str:
 # ---------------------------------------------------------------------- main
 
 
-def header(load_start: str, load_end: str, seconds: float) -> str:
-    import numba
-    import numpy
-    import viser
-
-    import octarm_app
-
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    versions = (
-        f"Python {platform.python_version()}, numpy {numpy.__version__}, numba {numba.__version__}, "
-        f"viser {viser.__version__}, octarm_app {octarm_app.__version__}, "
-        + (f"psutil {psutil.__version__}" if psutil else "psutil not installed (/proc)")
-    )
+def header(found: dict[str, str], load_start: str, load_end: str, seconds: float) -> str:
     return "\n".join([
         "octarm_app live engine and app benchmark",
-        f"Machine: {cpu_model()}, {os.cpu_count()} logical cores ({usable} usable), "
-        f"{platform.system()} {platform.release()}",
-        f"Versions: {versions}",
+        f"Machine: {machine_summary()}",
+        f"Versions: {versions_line(found)}",
         f"Load average (1/5/15 min) at start: {load_start}; at end: {load_end}",
         f"Date: {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; total time {seconds:.0f} s",
     ])  # fmt: skip
@@ -611,6 +586,7 @@ def main(argv=None) -> int:
 
     from octarm_app import engine as eng
 
+    found = versions("numpy", "numba", "viser", "octarm_app", "psutil")  # first: without psutil, fail now
     load_start, started = load_average(), time.monotonic()
     eng.warm_up()  # compile or load the kernels before anything is timed
     tables = []
@@ -622,7 +598,7 @@ def main(argv=None) -> int:
         tables.append(startup_table())
     if not args.no_clients:
         tables.append(clients_table())
-    print(header(load_start, load_average(), time.monotonic() - started))
+    print(header(found, load_start, load_average(), time.monotonic() - started))
     for table in tables:
         print()
         print(table)
