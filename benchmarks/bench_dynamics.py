@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -26,15 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parent
-for path in (str(REPO), str(HERE)):  # run from a checkout even when not installed
-    if path not in sys.path:
-        sys.path.insert(0, path)
-
-import numba  # noqa: E402
-from common import (  # noqa: E402
+from common import (
     ADAPTIVE_RTOL,
     DT,
     Q0,
@@ -49,46 +40,33 @@ from common import (  # noqa: E402
     TAU_STEP,
     Table,
     best_time,
-    cpu_model,
+    child_env,
     fmt_time,
     interleaved_best,
     load_average,
+    log,
+    machine_summary,
+    versions,
+    versions_line,
 )
-from numba import njit  # noqa: E402
-from numpy_baseline import NumpyArm  # noqa: E402
+from numba import njit
+from numpy_baseline import NumpyArm
 
-import octarm_app  # noqa: E402
-from octarm_app import ArmParams, Schedule, forward_dynamics, simulate  # noqa: E402
-from octarm_app.kernels import arm as karm  # noqa: E402
-from octarm_app.kernels import integrators as kint  # noqa: E402
+from octarm_app import ArmParams, Schedule, forward_dynamics, simulate
+from octarm_app.kernels import arm as karm
+from octarm_app.kernels import integrators as kint
 
 # ---------------------------------------------------------------- reporting
 
 
 def machine_header(extra: dict[str, str], load_at_start: str) -> str:
-    cores = os.cpu_count()
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = cores
-    load = load_average()
-    import scipy
-
-    versions = {
-        "Python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "scipy": scipy.__version__,
-        "octarm_app": octarm_app.__version__,
-        **extra,
-    }
+    found = {**versions("numpy", "numba", "scipy", "octarm_app"), **extra}
     lines = [
         "## octarm_app dynamics benchmark",
         "",
-        f"- Machine: {cpu_model()}, {cores} logical cores ({usable} usable by this process), "
-        f"{platform.system()} {platform.release()}",
-        "- Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
-        f"- Load average (1/5/15 min) at start: {load_at_start}; at end: {load}",
+        f"- Machine: {machine_summary('usable by this process')}",
+        f"- Versions: {versions_line(found)}",
+        f"- Load average (1/5/15 min) at start: {load_at_start}; at end: {load_average()}",
         f"- Date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}",
     ]
     return "\n".join(lines)
@@ -280,7 +258,7 @@ def bench_integrators(table: Table, repeats: int) -> dict:
 
     t_dp54 = best_time(lambda: dp54(t_grid), 5 * repeats)
     t_dp54_end = best_time(lambda: dp54(t_grid[[0, -1]]), 5 * repeats)
-    print("  scipy DOP853 reference ...", file=sys.stderr, flush=True)
+    log("  scipy DOP853 reference ...")
     t0 = time.perf_counter()
     ref = run("scipy", rtol=REF_RTOL, atol=REF_ATOL)
     t_ref = time.perf_counter() - t0
@@ -330,8 +308,7 @@ def bench_compile(table: Table) -> None:
     )
 
     def fresh(cache_dir: str) -> dict:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH", "")]))
+        env = child_env(NUMBA_CACHE_DIR=cache_dir)
         t0 = time.perf_counter()
         out = subprocess.run(
             [sys.executable, "-c", _COMPILE_SNIPPET], env=env, capture_output=True, text=True, check=True

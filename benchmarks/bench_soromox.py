@@ -39,7 +39,6 @@ with dt = 1e-3), and for the adaptive methods also the final state only
 
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np
@@ -64,6 +63,7 @@ from common import (  # noqa: E402
     Table,
     fmt_time,
     interleaved_best,
+    log,
 )
 
 from octarm_app import ArmParams, forward_dynamics, mass_matrix, simulate  # noqa: E402
@@ -177,10 +177,6 @@ def generalized_input():
 # ------------------------------------------------------------ the section
 
 
-def _log(msg):
-    print(f"  {msg}", file=sys.stderr, flush=True)
-
-
 def _agreement(robot, n_states=6, seed=5):
     """Max relative difference of M (after J^T M J) and of q'' over random states."""
     fdyn = eqx.filter_jit(lambda rb, y, u: rb.forward_dynamics(0.0, y, (u,)))
@@ -225,7 +221,7 @@ def run(table: Table, repeats: int = 3) -> None:
         "same 5 s step scenario"
     )
     t_setup = time.perf_counter()
-    _log("building the SoRoMoX PlanarPCS models ...")
+    log("  building the SoRoMoX PlanarPCS models ...")
     exact = build_robot(exact_nodes=True)  # our quadrature: 10 exact float64 nodes
     default = build_robot(exact_nodes=False, n_nodes=DEFAULT_NODES)  # SoRoMoX's default quadrature
     worst_M, worst_qdd = _agreement(exact)
@@ -343,4 +339,4 @@ def run(table: Table, repeats: int = 3) -> None:
             "  max |dy| ours vs DOP853 reference at t = 5 s",
             f"{float(np.abs(y_ours[-1] - y_ref[-1]).max()):.1e}",
         )
-    _log(f"SoRoMoX section took {time.perf_counter() - t_setup:.0f} s")
+    log(f"  SoRoMoX section took {time.perf_counter() - t_setup:.0f} s")
