@@ -1,5 +1,8 @@
 """Model checks at a state and along a trajectory (MODEL.md, Invariants).
 
+`diagnostics_at` gathers them at one state for the live app's readouts;
+`check_trajectory` along a run for ``octarm-app check``.
+
 These are the numbers the paper reports for its simulations (det M > 0,
 M' - 2V skew-symmetric) plus the energy balance and the smallest section
 length. They are computed independently of the quantity they check where
@@ -9,11 +12,13 @@ not the complex-step derivative from which `coriolis_matrix` is built.
 
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from .model import coriolis_matrix, mass_matrix
+from .model import coriolis_matrix, energy, mass_matrix, tip_pose
 from .params import ArmParams
 from .trajectory import Trajectory
 
@@ -40,6 +45,40 @@ def skew_residual(q, qd, params: ArmParams) -> float:
         return 0.0
     s = mdot - 2.0 * coriolis_matrix(q, qd, params)
     return float(np.max(np.abs(s + s.T)) / scale)
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """Model checks at the current state (MODEL.md, Invariants)."""
+
+    det_mass_matrix: float
+    skew_residual: float  # of M' - 2V, relative (paper's Remark 1)
+    kinetic_energy: float  # [J]
+    potential_energy: float  # [J]
+    tip: tuple[float, float, float]  # x [m], z [m], heading [rad]
+
+
+def diagnostics_at(q, qd, params: ArmParams) -> Diagnostics | None:
+    """det M, the skew residual, the energies and the tip at (q, q'); None if any is not finite.
+
+    A state at the edge of the model's domain (a ValueError from the model)
+    also gives None, so that a caller can keep its last values.
+    """
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            kinetic, potential = energy(q, qd, params)
+            diag = Diagnostics(
+                det_mass_matrix=float(np.linalg.det(mass_matrix(q, params))),
+                skew_residual=skew_residual(q, qd, params),
+                kinetic_energy=float(kinetic),
+                potential_energy=float(potential),
+                tip=tuple(float(x) for x in tip_pose(q)),
+            )
+    except ValueError:
+        return None
+    values = (diag.det_mass_matrix, diag.skew_residual, diag.kinetic_energy, diag.potential_energy)
+    return diag if all(math.isfinite(v) for v in values + diag.tip) else None
 
 
 def mass_matrix_determinant(q, params: ArmParams) -> float:

@@ -31,14 +31,13 @@ import math
 import queue
 import threading
 import time
-import warnings
 from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import commands
-from .checks import skew_residual
+from .checks import Diagnostics, diagnostics_at
 from .commands import (
     COMMAND_TYPES,
     STEP_SECONDS,
@@ -59,7 +58,8 @@ from .inputs import NumberInput, describe, tau_inputs
 from .kernels import arm, layout
 from .kernels import integrators as ki
 from .kernels.layout import N_SAMPLE_COLUMNS, SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
-from .model import backbone, mass_matrix, section_samples
+from .model import backbone, section_samples
+from .pacing import Pacer
 from .params import ArmParams
 from .preset import Preset
 from .recorder import Recorder
@@ -102,17 +102,6 @@ def input_source_for(preset: Preset) -> str:
         for seg in segments
     )
     return "sliders" if constant else "schedule"
-
-
-@dataclass(frozen=True)
-class Diagnostics:
-    """Model checks at the current state (MODEL.md, Invariants)."""
-
-    det_mass_matrix: float
-    skew_residual: float  # of M' - 2V, relative (paper's Remark 1)
-    kinetic_energy: float  # [J]
-    potential_energy: float  # [J]
-    tip: tuple[float, float, float]  # x [m], z [m], heading [rad]
 
 
 @dataclass(frozen=True)
@@ -179,12 +168,9 @@ class SimEngine:
         self._notice_seq = 0
         self._notice_command = 0
         self._preset_seq = 0
-        self._resyncs = 0
         self._diagnostics: Diagnostics | None = None
         self._last_diagnostics = -math.inf
-        self._rtf_window: deque[tuple[float, float]] = deque()
-        self._wall_ref: float | None = None
-        self._step_ref = 0
+        self._pacer = Pacer(PHYSICS_DT, MAX_LAG_SECONDS, MAX_STEPS_PER_TICK, RTF_WINDOW_SECONDS)
         self._seconds_per_sample = 1e-5  # [s] wall time per physics sample, running average
         # Scratch for one tick of physics (engine thread only).
         self._grid = np.empty(MAX_STEPS_PER_TICK + 1)
@@ -256,7 +242,7 @@ class SimEngine:
                 input_source=self._input_source,
                 running=self._running,
                 speed=self._speed,
-                realtime_factor=self._realtime_factor(),
+                realtime_factor=self._pacer.realtime_factor() if self._running else 0.0,
                 failure=self._failure,
                 failure_seq=self._failure_seq,
                 notice=self._notice,
@@ -267,7 +253,7 @@ class SimEngine:
                 recorded=len(self._recorder),
                 recorder_capacity=self._recorder.capacity,
                 recorder_dropped=self._recorder.dropped,
-                resyncs=self._resyncs,
+                resyncs=self._pacer.resyncs,
                 integrator_steps=self._steps_accepted,
                 rejected_steps=self._steps_rejected,
                 diagnostics=self._diagnostics,
@@ -364,8 +350,7 @@ class SimEngine:
         self._events: deque[dict] = deque(maxlen=MAX_EVENTS)
         self._param_log: deque[tuple[float, ArmParams]] = deque([(0.0, self._params)], maxlen=MAX_EVENTS)
         self._recorder.clear()
-        self._wall_ref = None
-        self._rtf_window.clear()
+        self._pacer.clear()
         self._step_size = np.array([PHYSICS_DT])
         self._steps_accepted = 0
         self._steps_rejected = 0
@@ -429,7 +414,7 @@ class SimEngine:
                 self._update_diagnostics(force=True)
             case SetSpeed(factor=factor):
                 self._speed = factor
-                self._wall_ref = None
+                self._pacer.restart()
             case SetInputSource(source=source):
                 self._input_source = source
                 self._event("input source", source=source)
@@ -439,7 +424,7 @@ class SimEngine:
                         f"the simulation stopped ({self._failure}); press Reset to start again"
                     )
                 self._running = True
-                self._wall_ref = None
+                self._pacer.restart()
             case Pause():
                 self._running = False
             case Step(seconds=seconds):
@@ -498,7 +483,8 @@ class SimEngine:
             behind = False
             try:
                 if self._running:
-                    due = self._due_steps(tick_start)
+                    with self._lock:  # resyncs is read by snapshots
+                        due = self._pacer.due(tick_start, self._step, self._speed)
                     budget = max(1, int(TICK_BUDGET_SECONDS / self._seconds_per_sample))
                     behind = due > budget
                     self._integrate(min(due, budget))
@@ -511,23 +497,6 @@ class SimEngine:
             if not self._running:
                 wait = DIAGNOSTICS_SECONDS
             self._drain(max(wait, 0.0))
-
-    def _due_steps(self, now: float) -> int:
-        if math.isinf(self._speed):
-            return MAX_STEPS_PER_TICK
-        if self._wall_ref is None:
-            self._wall_ref = now
-            self._step_ref = self._step
-        target = self._step_ref + self._speed * (now - self._wall_ref) / PHYSICS_DT
-        if target - self._step > self._speed * MAX_LAG_SECONDS / PHYSICS_DT:
-            # A stall (GC, a slow client, a busy machine) or a stretch too stiff to keep up:
-            # drop the backlog.
-            with self._lock:
-                self._resyncs += 1
-            self._wall_ref = now
-            self._step_ref = self._step
-            return 0
-        return min(int(target - self._step), MAX_STEPS_PER_TICK)
 
     def _integrate(self, n: int) -> int:
         """Advance up to n physics samples, record, and pause with a message on failure.
@@ -569,9 +538,7 @@ class SimEngine:
             if keep:
                 self._record(grid[keep], out_y[keep], out_tau[keep])
             now = time.monotonic()
-            self._rtf_window.append((now, self._step * PHYSICS_DT))
-            while self._rtf_window and now - self._rtf_window[0][0] > RTF_WINDOW_SECONDS:
-                self._rtf_window.popleft()
+            self._pacer.record(now, self._step * PHYSICS_DT)
         if status == layout.STATUS_STEP_BUDGET and (written > 1 or self._partial_t is not None):
             return written - 1  # progress was made; the next call carries on
         if status != layout.STATUS_OK:
@@ -600,36 +567,15 @@ class SimEngine:
             self._failure = message
             self._failure_seq += 1
 
-    def _realtime_factor(self) -> float:
-        if len(self._rtf_window) < 2 or not self._running:
-            return 0.0
-        (w0, s0), (w1, s1) = self._rtf_window[0], self._rtf_window[-1]
-        return (s1 - s0) / (w1 - w0) if w1 > w0 else 0.0
-
     def _update_diagnostics(self, force: bool = False) -> None:
         now = time.monotonic()
         if not force and now - self._last_diagnostics < DIAGNOSTICS_SECONDS:
             return
         self._last_diagnostics = now
-        q, qd = self._y[:6], self._y[6:]
-        try:
-            with warnings.catch_warnings(), np.errstate(all="ignore"):
-                warnings.simplefilter("ignore")
-                kinetic, potential = arm.energy_kernel(q, qd, self._pvec)
-                diag = Diagnostics(
-                    det_mass_matrix=float(np.linalg.det(mass_matrix(q, self._params))),
-                    skew_residual=skew_residual(q, qd, self._params),
-                    kinetic_energy=float(kinetic),
-                    potential_energy=float(potential),
-                    tip=tuple(float(x) for x in arm.tip_pose_kernel(q)),
-                )
-        except ValueError:  # a state at the edge of the domain: keep the last values
-            return
-        values = (diag.det_mass_matrix, diag.skew_residual, diag.kinetic_energy, diag.potential_energy)
-        if not all(math.isfinite(v) for v in values + diag.tip):
-            return
-        with self._lock:
-            self._diagnostics = diag
+        diag = diagnostics_at(self._y[:6], self._y[6:], self._params)
+        if diag is not None:  # at the edge of the domain the last values stay
+            with self._lock:
+                self._diagnostics = diag
 
 
 def _tick_step_budget(samples: int) -> int:

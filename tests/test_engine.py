@@ -352,3 +352,21 @@ def test_export_of_a_full_ring_survives_overwrites(preset):
     assert rows.shape[0] == 480
     assert np.all(np.diff(rows[:, COL_T]) > 0)
     assert rows[-1, COL_T] == pytest.approx(4.0)
+
+
+def test_pacer_follows_wall_time_and_resynchronises_after_a_stall():
+    """Samples due = speed x wall time / dt; more than max_lag behind drops the backlog, once."""
+    from octarm_app.pacing import Pacer
+
+    pacer = Pacer(dt=1e-3, max_lag=0.25, max_due=1000, window=1.0)
+    assert pacer.due(100.0, 0, 2.0) == 0  # the first call sets the reference
+    assert pacer.due(100.1, 0, 2.0) == 200  # 0.1 s of wall time at 2x
+    assert pacer.due(100.1, 200, 2.0) == 0
+    assert pacer.due(100.3, 200, 2.0) == 400  # 0.2 s behind at 2x: within the lag
+    assert pacer.resyncs == 0
+    assert pacer.due(100.7, 200, 2.0) == 0 and pacer.resyncs == 1  # 0.6 s behind: re-synchronise
+    assert pacer.due(100.8, 200, 2.0) == 200  # paced again from the new reference
+    assert pacer.due(0.0, 0, math.inf) == 1000  # unpaced: as much as allowed
+    for wall, sim in ((10.0, 0.0), (10.5, 1.0), (11.0, 2.0)):
+        pacer.record(wall, sim)
+    assert pacer.realtime_factor() == pytest.approx(2.0)
