@@ -358,14 +358,15 @@ def test_pacer_follows_wall_time_and_resynchronises_after_a_stall():
     """Samples due = speed x wall time / dt; more than max_lag behind drops the backlog, once."""
     from octarm_app.pacing import Pacer
 
-    pacer = Pacer(dt=1e-3, max_lag=0.25, max_due=1000, window=1.0)
+    dt = 1.0 / 1024  # binary fractions: the counts below are exact
+    pacer = Pacer(dt=dt, max_lag=0.25, max_due=1000, window=1.0)
     assert pacer.due(100.0, 0, 2.0) == 0  # the first call sets the reference
-    assert pacer.due(100.1, 0, 2.0) == 200  # 0.1 s of wall time at 2x
-    assert pacer.due(100.1, 200, 2.0) == 0
-    assert pacer.due(100.3, 200, 2.0) == 400  # 0.2 s behind at 2x: within the lag
+    assert pacer.due(100.125, 0, 2.0) == 256  # 0.125 s of wall time at 2x
+    assert pacer.due(100.125, 256, 2.0) == 0
+    assert pacer.due(100.375, 256, 2.0) == 512  # 0.25 s behind at 2x: within the lag
     assert pacer.resyncs == 0
-    assert pacer.due(100.7, 200, 2.0) == 0 and pacer.resyncs == 1  # 0.6 s behind: re-synchronise
-    assert pacer.due(100.8, 200, 2.0) == 200  # paced again from the new reference
+    assert pacer.due(100.75, 256, 2.0) == 0 and pacer.resyncs == 1  # 0.625 s behind: re-synchronise
+    assert pacer.due(100.875, 256, 2.0) == 256  # paced again from the new reference
     assert pacer.due(0.0, 0, math.inf) == 1000  # unpaced: as much as allowed
     for wall, sim in ((10.0, 0.0), (10.5, 1.0), (11.0, 2.0)):
         pacer.record(wall, sim)
