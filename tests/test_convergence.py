@@ -19,7 +19,7 @@ import viser
 from viser_ws import ViserClient
 
 import octarm_app.engine
-from octarm_app.app.server import ArmApp
+from octarm_app.app.server import ArmApp, app_presets
 from octarm_app.engine import SimEngine
 from octarm_app.io.presets import load_preset
 
@@ -75,7 +75,7 @@ def live_app():
     preset = load_preset("octarm_interactive")
     octarm_app.engine.warm_up()
     engine = SimEngine(preset)
-    app = ArmApp(server, engine, preset)
+    app = ArmApp(server, engine, app_presets(preset))
     engine.start()
     stop = threading.Event()
     publisher = threading.Thread(target=app.publish_forever, args=(stop,), name="publisher", daemon=True)

@@ -58,11 +58,10 @@ def is_loopback(host: str) -> bool:
 class ArmApp:
     """The scene and the GUI of one server, fed from one engine."""
 
-    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, presets: dict[str, Preset] | Preset):
+    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, presets: dict[str, Preset]):
+        """``presets``: what the preset dropdown offers, by name (`app_presets`)."""
         self.server = server
         self.engine = engine
-        if isinstance(presets, Preset):
-            presets = app_presets(presets)
         server.gui.configure_theme(show_share_button=False, control_width="medium")
         snap = engine.snapshot()
         self.scene = ArmScene(server, snap)
