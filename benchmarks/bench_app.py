@@ -39,7 +39,7 @@ def child(argv: list[str]) -> int:
     parser.add_argument("ctl_file")
     parser.add_argument("--preset", default=PRESET)
     args = parser.parse_args(argv)
-    from app import hooks
+    from app import hooks  # the server's modules (viser): only this process loads them
 
     return hooks.main(args.ctl_file, args.preset)
 

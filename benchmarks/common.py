@@ -187,7 +187,7 @@ def text_table(headers: list[str], rows: list[list[str]], title: str = "") -> st
 
 def process(pid: int | None = None):
     """psutil's handle on a process (this one by default); psutil comes with the `bench` extra."""
-    import psutil
+    import psutil  # deferred: bench_dynamics.py and bench_soromox.py run without it
 
     return psutil.Process(pid)
 

@@ -37,7 +37,7 @@ def skip_reason(no_browser: bool) -> str:
     if CHROMIUM is None:
         return "browser parts skipped: Debian's chromium is not installed (apt-get install chromium)"
     try:
-        import playwright.sync_api  # noqa: F401
+        import playwright.sync_api  # noqa: F401 (optional: the browser parts are skipped without it)
     except ImportError:
         return "browser parts skipped: the playwright Python package is not installed"
     return ""
@@ -47,7 +47,7 @@ class Browser:
     """One page of the app at ``url``, connected and showing the arm."""
 
     def __init__(self, url: str, viewport: tuple[int, int]):
-        from playwright.sync_api import sync_playwright
+        from playwright.sync_api import sync_playwright  # optional: see skip_reason
 
         self._pw = sync_playwright().start()
         t0 = time.monotonic()

@@ -47,7 +47,7 @@ def process_kind(proc) -> str:
 
 def browser_processes(server_pid: int) -> dict[int, tuple[str, float]]:
     """{pid: (kind, CPU seconds)} of this process's descendants outside the server's tree."""
-    import psutil
+    import psutil  # for its exceptions; deferred like common.process
 
     server = process(server_pid)
     skip = {server_pid} | {p.pid for p in server.children(recursive=True)}

@@ -29,7 +29,9 @@ from multiprocessing.connection import Listener
 from pathlib import Path
 
 import numpy as np
+import viser._messages as vmsg
 from common import versions
+from websockets.asyncio.connection import Connection
 
 import octarm_app.app.server as srv
 import octarm_app.engine as eng
@@ -150,9 +152,6 @@ def hook_transport(record: Record) -> None:
     as_serializable_dict (after its buffer dropped superseded updates of the
     same property) and awaits one websocket send per window.
     """
-    import viser._messages as vmsg
-    from websockets.asyncio.connection import Connection
-
     original_serialize = vmsg.SceneNodeUpdateMessage.as_serializable_dict
     original_send = Connection.send
     original_recv = Connection.recv
