@@ -4,27 +4,45 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
-from typing import Literal
+from dataclasses import asdict, dataclass
+from typing import Annotated, Literal, get_args
 
 import numpy as np
+from msgspec import Meta
 
 from .kernels import layout
 
 MIN_SECTION_LENGTH = 0.01  # [m] default smallest admissible section length
-MASS_DISTRIBUTIONS = ("uniform", "per_section")
+MassDistribution = Literal["uniform", "per_section"]
+MASS_DISTRIBUTIONS = get_args(MassDistribution)
 DEFAULT_REST_POSE = (0.3, 0.3, 0.3, 0.0, 0.0, 0.0)
+
+# Field types with their constraints, as msgspec reads them (`octarm_app.io.presets`).
+Positive = Annotated[float, Meta(gt=0)]
+NonNegative = Annotated[float, Meta(ge=0)]
+Vec2 = tuple[float, float]
+Vec6 = tuple[float, float, float, float, float, float]
+Vec6NonNegative = tuple[NonNegative, NonNegative, NonNegative, NonNegative, NonNegative, NonNegative]
+Vec6Positive = tuple[Positive, Positive, Positive, Positive, Positive, Positive]
+
+
+class FieldError(ValueError):
+    """A ValueError about one field of a dataclass; ``field`` names it."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = field
 
 
 def _finite_tuple(name: str, value, length: int) -> tuple[float, ...]:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a sequence of {length} numbers, got {value!r}") from None
+        raise FieldError(name, f"{name} must be a sequence of {length} numbers, got {value!r}") from None
     if arr.shape != (length,):
-        raise ValueError(f"{name} must have {length} entries, got shape {arr.shape}")
+        raise FieldError(name, f"{name} must have {length} entries, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        raise FieldError(name, f"{name} must be finite, got {arr.tolist()}")
     return tuple(float(x) for x in arr)
 
 
@@ -32,9 +50,9 @@ def _finite_float(name: str, value) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+        raise FieldError(name, f"{name} must be a number, got {value!r}") from None
     if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {x}")
+        raise FieldError(name, f"{name} must be finite, got {x}")
     return x
 
 
@@ -43,79 +61,100 @@ class ArmParams:
     """Parameters of the planar 3-section arm, SI units.
 
     The defaults are the paper's model: uniform line density, no springs, no
-    damping, no gravity (a horizontal plane, the paper's Property 4).
+    damping, no gravity (a horizontal plane, the paper's Property 4). Each
+    field's annotation states its allowed values and unit; a preset file's
+    ``[params]`` table is decoded against them (`octarm_app.io.presets`) and
+    `__post_init__` checks the same rules, plus those across fields, for a
+    direct construction.
 
-    Attributes:
-        mass: total mass m [kg], > 0.
-        radius: cross-section radius r [m], >= 0; slices are thin disks with
-            in-plane rotational inertia rho r^2 / 4 per unit length.
+    Notes on the fields:
+        radius: slices are thin disks with in-plane rotational inertia
+            rho r^2 / 4 per unit length.
         mass_distribution: "uniform" (density m / d along the current length,
-            so section i carries m d_i / d) or "per_section" (fixed masses).
-        section_masses: (m_1, m_2, m_3) [kg], each > 0, summing to ``mass``;
-            only for "per_section" (default: mass / 3 each).
-        stiffness: diagonal of the spring matrix K, each >= 0
-            [N/m for d_i, N m^3 for k_i].
-        rest_pose: q0 at which the springs are relaxed [m, m, m, 1/m, 1/m, 1/m];
-            lengths above ``min_length``.
-        damping: diagonal of the viscous damping D, each >= 0
-            [N s/m for d_i, N m^3 s for k_i].
-        gravity: (g_x, g_z) in the plane of motion [m/s^2]; (0, -9.81) is a
-            vertical plane with the arm leaving the base horizontally.
-        min_length: smallest admissible section length [m], > 0; states with a
-            shorter section are refused and stop a simulation.
+            so section i carries m d_i / d) or "per_section" (fixed masses,
+            ``section_masses``, default mass / 3 each).
+        stiffness, damping: diagonals of the spring matrix K and the viscous
+            damping D.
+        rest_pose: q at which the springs are relaxed.
+        gravity: in the plane of motion; (0, -9.81) is a vertical plane with
+            the arm leaving the base horizontally.
+        min_length: states with a shorter section are refused and stop a
+            simulation.
     """
 
-    mass: float = 1.0
-    radius: float = 0.03
-    mass_distribution: Literal["uniform", "per_section"] = "uniform"
-    section_masses: tuple[float, float, float] | None = None
-    stiffness: tuple[float, ...] = (0.0,) * 6
-    rest_pose: tuple[float, ...] = DEFAULT_REST_POSE
-    damping: tuple[float, ...] = (0.0,) * 6
-    gravity: tuple[float, float] = (0.0, 0.0)
-    min_length: float = MIN_SECTION_LENGTH
-    _vector: np.ndarray = field(init=False, repr=False, compare=False)
+    mass: Annotated[float, Meta(gt=0, description="total mass, a number > 0 [kg]")] = 1.0
+    radius: Annotated[float, Meta(ge=0, description="cross-section radius, a number >= 0 [m]")] = 0.03
+    mass_distribution: Annotated[MassDistribution, Meta(description="how the mass is spread")] = "uniform"
+    section_masses: (
+        Annotated[
+            tuple[Positive, Positive, Positive],
+            Meta(
+                description="3 numbers > 0 [kg] that sum to params.mass, "
+                "only with mass_distribution = 'per_section'"
+            ),
+        ]
+        | None
+    ) = None
+    stiffness: Annotated[
+        Vec6NonNegative, Meta(description="6 numbers >= 0 [N/m, N/m, N/m, N m^3, N m^3, N m^3]")
+    ] = (0.0,) * 6
+    rest_pose: Annotated[
+        Vec6, Meta(description="6 numbers [m, m, m (each > params.min_length), 1/m, 1/m, 1/m]")
+    ] = DEFAULT_REST_POSE
+    damping: Annotated[
+        Vec6NonNegative, Meta(description="6 numbers >= 0 [N s/m, N s/m, N s/m, N m^3 s, N m^3 s, N m^3 s]")
+    ] = (0.0,) * 6
+    gravity: Annotated[Vec2, Meta(description="2 numbers (g_x, g_z) [m/s^2]")] = (0.0, 0.0)
+    min_length: Annotated[float, Meta(gt=0, description="smallest section length, a number > 0 [m]")] = (
+        MIN_SECTION_LENGTH
+    )
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         mass = _finite_float("mass", self.mass)
         if mass <= 0:
-            raise ValueError(f"mass must be > 0 kg, got {mass}")
+            raise FieldError("mass", f"mass must be > 0 kg, got {mass}")
         radius = _finite_float("radius", self.radius)
         if radius < 0:
-            raise ValueError(f"radius must be >= 0 m, got {radius}")
+            raise FieldError("radius", f"radius must be >= 0 m, got {radius}")
         if self.mass_distribution not in MASS_DISTRIBUTIONS:
-            raise ValueError(
-                f"mass_distribution must be one of {MASS_DISTRIBUTIONS}, got {self.mass_distribution!r}"
+            raise FieldError(
+                "mass_distribution",
+                f"mass_distribution must be one of {MASS_DISTRIBUTIONS}, got {self.mass_distribution!r}",
             )
         min_length = _finite_float("min_length", self.min_length)
         if min_length <= 0:
-            raise ValueError(f"min_length must be > 0 m, got {min_length}")
+            raise FieldError("min_length", f"min_length must be > 0 m, got {min_length}")
         section_masses = self.section_masses
         if section_masses is not None:
             if self.mass_distribution != "per_section":
-                raise ValueError(
+                raise FieldError(
+                    "section_masses",
                     "section_masses is only used with mass_distribution='per_section', "
-                    f"got mass_distribution={self.mass_distribution!r}"
+                    f"got mass_distribution={self.mass_distribution!r}",
                 )
             section_masses = _finite_tuple("section_masses", section_masses, 3)
             if min(section_masses) <= 0:
-                raise ValueError(f"section_masses must each be > 0 kg, got {list(section_masses)}")
+                raise FieldError(
+                    "section_masses", f"section_masses must each be > 0 kg, got {list(section_masses)}"
+                )
             if not math.isclose(sum(section_masses), mass, rel_tol=1e-9):
-                raise ValueError(
+                raise FieldError(
+                    "section_masses",
                     f"section_masses sum to {sum(section_masses)} kg but mass is {mass} kg; "
-                    "they must agree (to 1e-9 relative)"
+                    "they must agree (to 1e-9 relative)",
                 )
         stiffness = _finite_tuple("stiffness", self.stiffness, 6)
         damping = _finite_tuple("damping", self.damping, 6)
         for name, values in (("stiffness", stiffness), ("damping", damping)):
             if min(values) < 0:
-                raise ValueError(f"{name} entries must each be >= 0, got {list(values)}")
+                raise FieldError(name, f"{name} entries must each be >= 0, got {list(values)}")
         rest_pose = _finite_tuple("rest_pose", self.rest_pose, 6)
         if min(rest_pose[:3]) <= min_length:
-            raise ValueError(
+            raise FieldError(
+                "rest_pose",
                 f"rest_pose lengths (first 3 entries) must be > min_length = {min_length} m, "
-                f"got {list(rest_pose[:3])}"
+                f"got {list(rest_pose[:3])}",
             )
         gravity = _finite_tuple("gravity", self.gravity, 2)
         set_(self, "mass", mass)
@@ -126,6 +165,7 @@ class ArmParams:
         set_(self, "damping", damping)
         set_(self, "rest_pose", rest_pose)
         set_(self, "gravity", gravity)
+        # The kernels' vector: an attribute, not a field (a decoder fills fields only).
         set_(self, "_vector", self._pack())
 
     @property
@@ -164,7 +204,6 @@ class ArmParams:
     def to_dict(self) -> dict:
         """Plain-Python fields (JSON-ready); `ArmParams(**d)` rebuilds it."""
         d = asdict(self)
-        d.pop("_vector")
         for key, value in d.items():
             if isinstance(value, tuple):
                 d[key] = list(value)

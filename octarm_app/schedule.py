@@ -12,13 +12,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
+from msgspec import Meta
 
 from .kernels import integrators as ki
 from .kernels import layout
 from .kernels.layout import CHANNEL_NAMES
+from .params import FieldError
 
 SegmentKind = Literal["constant", "step", "ramp", "sine", "smooth_pulse"]
 KIND_CODES = {
@@ -28,6 +30,16 @@ KIND_CODES = {
     "sine": layout.KIND_SINE,
     "smooth_pulse": layout.KIND_SMOOTH_PULSE,
 }
+# In a field's Meta: the field may be +inf (every other number must be finite).
+INFINITY_ALLOWED = {"infinity": "allowed"}
+
+
+class OverlapError(ValueError):
+    """Two segments of one channel overlap: ``channel`` (0-5), ``index`` and ``other`` (in that channel)."""
+
+    def __init__(self, channel: int, index: int, other: int, message: str):
+        super().__init__(message)
+        self.channel, self.index, self.other = channel, index, other
 
 
 @dataclass(frozen=True)
@@ -41,39 +53,50 @@ class Segment:
         "smooth_pulse": ``value`` reached and left with C1 smoothstep edges of
             duration ``rise`` [s] at both ends of the window.
     Units are those of the channel (N or N m^2); frequency [Hz], phase [rad].
+    Each field's annotation states its allowed values (a preset file's segment
+    tables are decoded against them); `__post_init__` checks them all.
     """
 
-    kind: SegmentKind = "constant"
-    value: float = 0.0
-    start: float = 0.0
-    end: float = math.inf
-    end_value: float = 0.0
-    amplitude: float = 0.0
-    frequency: float = 0.0
-    phase: float = 0.0
-    rise: float = 0.0
+    kind: Annotated[SegmentKind, Meta(description="the segment's shape")] = "constant"
+    value: Annotated[float, Meta(description="a finite number [N for tau1-3, N m^2 for tau4-6]")] = 0.0
+    start: Annotated[float, Meta(ge=0, description="a number >= 0 [s]")] = 0.0
+    end: Annotated[
+        float,
+        Meta(
+            description="a number > start [s], or inf (the default; not for ramp and smooth_pulse)",
+            extra=INFINITY_ALLOWED,
+        ),
+    ] = math.inf
+    end_value: Annotated[float, Meta(description="a finite number (ramp's value at end) [N or N m^2]")] = 0.0
+    amplitude: Annotated[float, Meta(description="a finite number (sine) [N or N m^2]")] = 0.0
+    frequency: Annotated[float, Meta(ge=0, description="a number >= 0 (sine) [Hz]")] = 0.0
+    phase: Annotated[float, Meta(description="a finite number (sine) [rad]")] = 0.0
+    rise: Annotated[
+        float, Meta(ge=0, description="a number in [0, (end - start) / 2] (smooth_pulse edge duration) [s]")
+    ] = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in KIND_CODES:
-            raise ValueError(f"kind must be one of {tuple(KIND_CODES)}, got {self.kind!r}")
+            raise FieldError("kind", f"kind must be one of {tuple(KIND_CODES)}, got {self.kind!r}")
         for name in ("value", "end_value", "amplitude", "frequency", "phase", "rise", "start"):
             x = getattr(self, name)
             if not isinstance(x, (int, float)) or isinstance(x, bool) or not math.isfinite(x):
-                raise ValueError(f"{name} must be a finite number, got {x!r}")
+                raise FieldError(name, f"{name} must be a finite number, got {x!r}")
         if not isinstance(self.end, (int, float)) or math.isnan(self.end):
-            raise ValueError(f"end must be a number (or inf), got {self.end!r}")
+            raise FieldError("end", f"end must be a number (or inf), got {self.end!r}")
         if self.start < 0:
-            raise ValueError(f"start must be >= 0 s, got {self.start}")
+            raise FieldError("start", f"start must be >= 0 s, got {self.start}")
         if not self.end > self.start:
-            raise ValueError(f"end must be > start = {self.start} s, got {self.end}")
+            raise FieldError("end", f"end must be > start = {self.start} s, got {self.end}")
         if self.kind in ("ramp", "smooth_pulse") and math.isinf(self.end):
-            raise ValueError(f"a {self.kind} needs a finite end [s]")
+            raise FieldError("end", f"a {self.kind} needs a finite end [s]")
         if self.frequency < 0:
-            raise ValueError(f"frequency must be >= 0 Hz, got {self.frequency}")
+            raise FieldError("frequency", f"frequency must be >= 0 Hz, got {self.frequency}")
         if self.rise < 0 or 2 * self.rise > self.end - self.start:
-            raise ValueError(
+            raise FieldError(
+                "rise",
                 f"rise must be in [0, (end - start) / 2] = [0, {(self.end - self.start) / 2}] s, "
-                f"got {self.rise}"
+                f"got {self.rise}",
             )
 
     def row(self, channel: int) -> list[float]:
@@ -116,12 +139,15 @@ class Schedule:
             for seg in segments:
                 if not isinstance(seg, Segment):
                     raise ValueError(f"{CHANNEL_NAMES[i]}: segments must be Segment, got {seg!r}")
-            ordered = sorted(segments, key=lambda s: s.start)
-            for a, b in zip(ordered, ordered[1:]):
+            ordered = sorted(enumerate(segments), key=lambda item: item[1].start)
+            for (ia, a), (ib, b) in zip(ordered, ordered[1:]):
                 if b.start < a.end:
-                    raise ValueError(
-                        f"{CHANNEL_NAMES[i]}: segments overlap: "
-                        f"[{a.start}, {a.end}) and [{b.start}, {b.end}) s"
+                    raise OverlapError(
+                        i,
+                        ib,
+                        ia,
+                        f"{CHANNEL_NAMES[i]}: segments {ia} and {ib} overlap: "
+                        f"[{a.start}, {a.end}) and [{b.start}, {b.end}) s",
                     )
         object.__setattr__(self, "channels", channels)
         rows = [seg.row(i) for i, segments in enumerate(channels) for seg in segments]
