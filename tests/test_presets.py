@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 import re
 import sys
+from dataclasses import fields
 from pathlib import Path
+from typing import get_type_hints
 
 import numpy as np
 import pytest
@@ -245,6 +247,11 @@ MALFORMED = {
         "disjoint",
     ),
     "segment end before start": (_edit("end = 5.0", "end = -1.0"), "inputs.tau3[0].end", "> start"),
+    "ramp without an end": (
+        _edit(STEP, 'tau3 = [{kind = "ramp", value = 1e-4, end_value = 0.0}]'),
+        "inputs.tau3[0].end",
+        "not for ramp",
+    ),
     "pulse rise too long": (
         _edit(STEP, 'tau3 = [{kind = "smooth_pulse", value = 1e-4, end = 5.0, rise = 3.0}]'),
         "inputs.tau3[0].rise",
@@ -367,6 +374,59 @@ def test_schedule_is_built_from_segments(tmp_path):
     assert p.schedule.channels[2] == (Segment("ramp", 0.0, 1.0, 3.0, end_value=2.0),)
     assert p.schedule.channels[5] == (Segment("sine", amplitude=0.5, frequency=2.0, phase=0.25),)
     assert p.schedule(2.0)[2] == pytest.approx(1.0)
+
+
+def test_segment_kind_defaults_to_constant(tmp_path):
+    path = tmp_path / "no_kind.toml"
+    path.write_text(_edit(STEP, "tau3 = [{value = 1e-4, end = 5.0}]"))
+    assert load_preset(path).schedule.channels[2] == (Segment("constant", 1e-4, end=5.0),)
+
+
+@pytest.mark.parametrize(
+    "old, new, key, cls",
+    [
+        ("radius = 0.03", 'radius = 0.03\ncolour = "red"', "params.colour", ArmParams),
+        ("value = 1e-4,", "value = 1e-4, vaule = 2.0,", "inputs.tau3[0].vaule", Segment),
+    ],
+)
+def test_unknown_key_lists_the_fields_of_the_dataclass(tmp_path, old, new, key, cls):
+    path = tmp_path / "unknown.toml"
+    path.write_text(_edit(old, new))
+    keys = ", ".join(f.name for f in fields(cls))
+    with pytest.raises(PresetError) as info:
+        load_preset(path)
+    assert str(info.value) == f"{path}: {key}: unknown key (allowed: keys {keys})"
+
+
+@pytest.mark.parametrize(
+    "old, new, key, cls, name",
+    [
+        ("mass = 1.5 ", "mass = -1.5 ", "params.mass", ArmParams, "mass"),
+        ("end = 5.0", "end = -1.0", "inputs.tau3[0].end", Segment, "end"),
+    ],
+)
+def test_allowed_values_are_the_field_annotation(tmp_path, old, new, key, cls, name):
+    """The text after "allowed:" is the description in the dataclass field's msgspec Meta."""
+    path = tmp_path / "bad.toml"
+    path.write_text(_edit(old, new))
+    (meta,) = get_type_hints(cls, include_extras=True)[name].__metadata__
+    with pytest.raises(PresetError) as info:
+        load_preset(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: {key}: ")
+    assert message.endswith(f"(allowed: {meta.description})")
+
+
+def test_overlap_is_reported_by_the_schedule_with_both_segments(tmp_path):
+    path = tmp_path / "overlap.toml"
+    path.write_text(
+        _edit(STEP, "tau5 = [{start = 2.0, end = 3.0}, {start = 0.0, end = 1.0}, {start = 0.5, end = 0.7}]")
+    )
+    with pytest.raises(PresetError) as info:
+        load_preset(path)
+    assert str(info.value).startswith(
+        f"{path}: inputs.tau5[2]: overlaps inputs.tau5[1]: [0.5, 0.7) s and [0.0, 1.0) s (allowed: "
+    )
 
 
 def test_source_tree_and_package_data_agree():

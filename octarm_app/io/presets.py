@@ -5,7 +5,8 @@ A preset file has a top-level ``description`` (one line) and the tables
     [params]    ArmParams fields (all optional; ArmParams' defaults otherwise)
     [initial]   q0 (required), qd0 (default zeros)
     [run]       t_end, dt (required), method ("rk4" | "adaptive" | "scipy")
-    [inputs]    tau1 .. tau6: arrays of segment tables (optional; absent = zero)
+    [inputs]    tau1 .. tau6: arrays of segment tables, Segment's fields
+                (optional; absent = zero; kind "constant" unless given)
     [sliders]   tau_range: 6 slider half-ranges (optional)
 
 for example::
@@ -21,11 +22,14 @@ for example::
     [inputs]
     tau3 = [{kind = "step", value = 1e-4, end = 5.0}]   # [N]
 
-The file is parsed with `tomllib` and validated against a `msgspec` schema:
-unknown keys, wrong types, wrong lengths, NaN or infinite numbers and values
-out of range are refused with a `PresetError` that names the file, the key
-path (``params.stiffness[2]``, ``inputs.tau3[0].kind``) and the allowed
-values. Nothing in a file is ever evaluated as code.
+The file is parsed with `tomllib` and decoded with `msgspec` straight into
+the dataclasses it fills, `ArmParams` ([params]) and `Segment` (each segment
+table), and into this module's tables for the rest; their field annotations
+are the schema: the constraints, and the allowed values a message shows.
+Unknown keys, missing keys, wrong types, wrong lengths, NaN or infinite
+numbers and values out of range are refused with a `PresetError` that names
+the file, the key path (``params.stiffness[2]``, ``inputs.tau3[0].kind``) and
+the allowed values. Nothing in a file is ever evaluated as code.
 
 Two limits keep a preset's numbers from overflowing downstream (in the
 model's products of masses, stiffnesses and lengths, and in the slider
@@ -41,21 +45,21 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import msgspec
+import msgspec.inspect as mi
 import numpy as np
-from msgspec import UNSET, Meta, UnsetType
+from msgspec import Meta
 
 from ..kernels.layout import CHANNEL_NAMES, METHODS
 from ..model import mass_matrix
-from ..params import ArmParams
+from ..params import ArmParams, FieldError, Vec6, Vec6Positive
 from ..preset import Preset
-from ..schedule import KIND_CODES, Schedule, Segment
+from ..schedule import INFINITY_ALLOWED, OverlapError, Schedule, Segment
 from ..simulate import MAX_SAMPLES
 
 if sys.version_info >= (3, 11):
@@ -71,13 +75,14 @@ __all__ = [
     "PresetError",
     "list_presets",
     "load_preset",
+    "parse_preset",
     "preset_dir",
     "preset_names",
 ]
 
 DEFAULT_PRESET = "octarm_interactive"
 BUILTIN_PREFIX = "builtin:"
-MAX_MAGNITUDE = 1e6  # largest |number| in a preset (except a segment's end = inf)
+MAX_MAGNITUDE = 1e6  # largest |number| in a preset (except where infinity is allowed: a segment's end)
 
 # Default slider spans when a channel has springs: the pose change a full slider gives.
 SLIDER_SPAN_LENGTH = 0.08  # [m]
@@ -89,148 +94,197 @@ class PresetError(ValueError):
 
 
 # --------------------------------------------------------------------------- schema
-
-Number = float
-Positive = Annotated[float, Meta(gt=0)]
-NonNegative = Annotated[float, Meta(ge=0)]
-Vec6 = tuple[Number, Number, Number, Number, Number, Number]
-Vec6NonNeg = tuple[NonNegative, NonNegative, NonNegative, NonNegative, NonNegative, NonNegative]
-Vec6Pos = tuple[Positive, Positive, Positive, Positive, Positive, Positive]
+# [params] is an ArmParams and each segment table a Segment; the rest are the file's own tables.
 
 
-class _Struct(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+class _Table(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     pass
 
 
-class _Params(_Struct):
-    mass: Positive | UnsetType = UNSET
-    radius: NonNegative | UnsetType = UNSET
-    mass_distribution: Literal["uniform", "per_section"] | UnsetType = UNSET
-    section_masses: tuple[Positive, Positive, Positive] | UnsetType = UNSET
-    stiffness: Vec6NonNeg | UnsetType = UNSET
-    rest_pose: Vec6 | UnsetType = UNSET
-    damping: Vec6NonNeg | UnsetType = UNSET
-    gravity: tuple[Number, Number] | UnsetType = UNSET
-    min_length: Positive | UnsetType = UNSET
+_AT_REST = (0.0,) * 6
 
 
-class _Initial(_Struct):
-    q0: Vec6
-    qd0: Vec6 = (0.0,) * 6
+class _Initial(_Table):
+    q0: Annotated[
+        Vec6, Meta(description="6 numbers [d1, d2, d3 in m, each > params.min_length; k1, k2, k3 in 1/m]")
+    ]
+    qd0: Annotated[Vec6, Meta(description="6 numbers [m/s, m/s, m/s, 1/(m s), 1/(m s), 1/(m s)]")] = _AT_REST
 
 
-class _Run(_Struct):
-    t_end: Positive
-    dt: Positive
-    method: Literal["rk4", "adaptive", "scipy"] = "rk4"
+_T_END = (
+    f"a number > 0 [s], a whole multiple of run.dt, with at most {MAX_SAMPLES:,} samples (t_end / dt + 1)"
+)
 
 
-class _Segment(_Struct):
-    kind: Literal["constant", "step", "ramp", "sine", "smooth_pulse"]
-    value: Number = 0.0
-    start: NonNegative = 0.0
-    end: Number = math.inf
-    end_value: Number = 0.0
-    amplitude: Number = 0.0
-    frequency: NonNegative = 0.0
-    phase: Number = 0.0
-    rise: NonNegative = 0.0
+class _Run(_Table):
+    t_end: Annotated[float, Meta(gt=0, description=_T_END)]
+    dt: Annotated[float, Meta(gt=0, description="a number > 0 [s], at most run.t_end")]
+    method: Annotated[Literal[METHODS], Meta(description="the integrator")] = "rk4"
 
 
-class _Inputs(_Struct):
-    tau1: tuple[_Segment, ...] = ()
-    tau2: tuple[_Segment, ...] = ()
-    tau3: tuple[_Segment, ...] = ()
-    tau4: tuple[_Segment, ...] = ()
-    tau5: tuple[_Segment, ...] = ()
-    tau6: tuple[_Segment, ...] = ()
+_InChannel = Annotated[
+    Segment, Meta(description="a segment table at times [start, end) disjoint from the channel's others")
+]
+_Channel = Annotated[
+    tuple[_InChannel, ...],
+    Meta(description='an array of segment tables, e.g. [{kind = "step", value = 1e-4, end = 5.0}]'),
+]
+_Inputs = msgspec.defstruct(
+    "_Inputs", [(name, _Channel, ()) for name in CHANNEL_NAMES], bases=(_Table,), module=__name__
+)
 
 
-class _Sliders(_Struct):
-    tau_range: Vec6Pos
+class _Sliders(_Table):
+    tau_range: Annotated[Vec6Positive, Meta(description="6 numbers > 0 [N, N, N, N m^2, N m^2, N m^2]")]
 
 
-class _Document(_Struct):
-    description: str
-    initial: _Initial
-    run: _Run
-    params: _Params = _Params()
-    inputs: _Inputs = _Inputs()
-    sliders: _Sliders | UnsetType = UNSET
+class _Document(_Table):
+    description: Annotated[str, Meta(description="a one-line string")]
+    initial: Annotated[_Initial, Meta(description="the initial state")]
+    run: Annotated[_Run, Meta(description="the run's duration, time step and integrator")]
+    params: Annotated[ArmParams, Meta(description="the arm's parameters")] = msgspec.field(
+        default_factory=ArmParams
+    )
+    inputs: Annotated[_Inputs, Meta(description="the input schedules (an absent channel is zero)")] = (
+        msgspec.field(default_factory=_Inputs)
+    )
+    sliders: Annotated[_Sliders, Meta(description="the browser app's slider half-ranges")] | None = None
 
 
-# Tables by key path (indices written as []), for "unknown key" messages.
-_TABLES: dict[str, type[_Struct]] = {
-    "": _Document,
-    "params": _Params,
-    "initial": _Initial,
-    "run": _Run,
-    "inputs": _Inputs,
-    "inputs.tau[]": _Segment,
-    "sliders": _Sliders,
-}
+_SCHEMA = mi.type_info(_Document)
 
-_KINDS = ", ".join(repr(k) for k in KIND_CODES)
-# What each key allows, by normalised key path (see `_normalise`).
-_ALLOWED: dict[str, str] = {
-    "description": "a one-line string",
-    "params": "a table of ArmParams fields",
-    "params.mass": "total mass, a number > 0 [kg]",
-    "params.radius": "cross-section radius, a number >= 0 [m]",
-    "params.mass_distribution": "'uniform' or 'per_section'",
-    "params.section_masses": (
-        "3 numbers > 0 [kg] that sum to params.mass, only with mass_distribution = 'per_section'"
-    ),
-    "params.stiffness": "6 numbers >= 0 [N/m, N/m, N/m, N m^3, N m^3, N m^3]",
-    "params.rest_pose": "6 numbers [m, m, m (each > params.min_length), 1/m, 1/m, 1/m]",
-    "params.damping": "6 numbers >= 0 [N s/m, N s/m, N s/m, N m^3 s, N m^3 s, N m^3 s]",
-    "params.gravity": "2 numbers (g_x, g_z) [m/s^2]",
-    "params.min_length": "a number > 0 [m]",
-    "initial": "a table with q0 (required) and qd0",
-    "initial.q0": "6 numbers [d1, d2, d3 in m, each > params.min_length; k1, k2, k3 in 1/m]",
-    "initial.qd0": "6 numbers [m/s, m/s, m/s, 1/(m s), 1/(m s), 1/(m s)]",
-    "run": "a table with t_end, dt (required) and method",
-    "run.t_end": (
-        f"a number > 0 [s], a whole multiple of run.dt, with at most {MAX_SAMPLES:,} samples (t_end / dt + 1)"
-    ),
-    "run.dt": "a number > 0 [s], at most run.t_end",
-    "run.method": "'rk4', 'adaptive' or 'scipy'",
-    "inputs": "a table with keys tau1 .. tau6",
-    "inputs.tau": 'an array of segment tables, e.g. [{kind = "step", value = 1e-4, end = 5.0}]',
-    "inputs.tau[]": "a segment table with a kind and its numbers",
-    "inputs.tau[].kind": _KINDS,
-    "inputs.tau[].value": "a finite number [N for tau1-3, N m^2 for tau4-6]",
-    "inputs.tau[].start": "a number >= 0 [s]",
-    "inputs.tau[].end": "a number > start [s], or inf (the default; not for ramp and smooth_pulse)",
-    "inputs.tau[].end_value": "a finite number (ramp's value at end) [N or N m^2]",
-    "inputs.tau[].amplitude": "a finite number (sine) [N or N m^2]",
-    "inputs.tau[].frequency": "a number >= 0 (sine) [Hz]",
-    "inputs.tau[].phase": "a finite number (sine) [rad]",
-    "inputs.tau[].rise": "a number in [0, (end - start) / 2] (smooth_pulse edge duration) [s]",
-    "sliders": "a table with tau_range",
-    "sliders.tau_range": "6 numbers > 0 [N, N, N, N m^2, N m^2, N m^2]",
-}
+KeyPath = tuple[str | int, ...]  # table keys and array indices: ("params", "stiffness", 2)
 
 
-def _normalise(path: str) -> str:
-    """'inputs.tau3[0].kind' -> 'inputs.tau[].kind'; 'params.stiffness[2]' -> 'params.stiffness[]'."""
-    return re.sub(r"\[\d+\]", "[]", re.sub(r"^inputs\.tau[1-6]", "inputs.tau", path))
+# --------------------------------------------------------------------------- the schema, read back
 
 
-def _allowed(path: str) -> str:
-    key = _normalise(path)
-    if key in _ALLOWED:
-        return _ALLOWED[key]
-    # a list element of a fixed-length array: params.stiffness[2] -> params.stiffness
-    return _ALLOWED.get(re.sub(r"\[\]$", "", key), "")
+def _unwrap(info: mi.Type | None) -> tuple[mi.Type | None, str, dict]:
+    """The type under its Meta and ``| None``, with the Meta's description and extra."""
+    description, extra = "", {}
+    while True:
+        if isinstance(info, mi.Metadata):
+            description = description or (info.extra_json_schema or {}).get("description", "")
+            extra = {**(info.extra or {}), **extra}
+            info = info.type
+        elif isinstance(info, mi.UnionType) and sum(not isinstance(t, mi.NoneType) for t in info.types) == 1:
+            info = next(t for t in info.types if not isinstance(t, mi.NoneType))
+        else:
+            return info, description, extra
 
 
-def _fields(struct: type[_Struct]) -> tuple[str, ...]:
-    return struct.__struct_fields__
+def _fields(info: mi.Type | None) -> dict[str, mi.Field] | None:
+    """A table's fields by key; None if ``info`` is not a table."""
+    info = _unwrap(info)[0]
+    if isinstance(info, (mi.StructType, mi.DataclassType)):
+        return {f.encode_name: f for f in info.fields}
+    return None
 
 
-def _join(path: str, key: str) -> str:
-    return f"{path}.{key}" if path else key
+def _child(info: mi.Type | None, key: str | int) -> mi.Type | None:
+    """The type at a table key or array index inside ``info``; None where the schema has none."""
+    fields = _fields(info)
+    info = _unwrap(info)[0]
+    if isinstance(key, str):
+        return fields[key].type if fields and key in fields else None
+    if isinstance(info, mi.TupleType):
+        return info.item_types[key] if key < len(info.item_types) else None
+    if isinstance(info, mi.VarTupleType):
+        return info.item_type
+    return None
+
+
+def _alternatives(values: tuple) -> str:
+    shown = [repr(v) for v in values]
+    return shown[0] if len(shown) == 1 else f"{', '.join(shown[:-1])} or {shown[-1]}"
+
+
+def _allowed(path: KeyPath) -> str:
+    """What the key at ``path`` allows: its description, with a Literal's values or a table's keys;
+    else the nearest description above it (an array's for its entries)."""
+    chain = [_SCHEMA]
+    for key in path:
+        chain.append(_child(chain[-1], key))
+    tp, description, _ = _unwrap(chain[-1])
+    if isinstance(tp, mi.LiteralType):
+        return ", ".join(filter(None, (description, f"one of {_alternatives(tp.values)}")))
+    if (fields := _fields(tp)) is not None:
+        return f"{description or 'a table'}, with keys {', '.join(fields)}"
+    for info in reversed(chain):
+        if description := _unwrap(info)[1]:
+            return description
+    return ""
+
+
+def _what(info: mi.Type | None, plural: bool = False) -> str:
+    """The expected type of a value, as a message says it ("a number > 0", "an array of 6 numbers")."""
+    tp = _unwrap(info)[0]
+    if isinstance(tp, (mi.FloatType, mi.IntType)):
+        bounds = ((">", tp.gt), (">=", tp.ge), ("<", tp.lt), ("<=", tp.le))
+        return " ".join(
+            ["numbers" if plural else "a number"] + [f"{op} {x:g}" for op, x in bounds if x is not None]
+        )
+    if isinstance(tp, mi.StrType):
+        return "strings" if plural else "a string"
+    if isinstance(tp, mi.LiteralType):
+        return "allowed values" if plural else "an allowed value"
+    if isinstance(tp, (mi.TupleType, mi.VarTupleType)):
+        array = "arrays" if plural else "an array"
+        if isinstance(tp, mi.VarTupleType):
+            return f"{array} of {_what(tp.item_type, plural=True)}"
+        items = {_what(t, plural=True) for t in tp.item_types}
+        return f"{array} of {len(tp.item_types)} {items.pop() if len(items) == 1 else 'values'}"
+    if _fields(tp) is not None:
+        return "tables" if plural else "a table"
+    return "values" if plural else "a value"
+
+
+def _shown(value: Any) -> str:
+    """A TOML value for a message; a huge integer by its order of magnitude."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int) and abs(value) >= 10**20:
+        sign = "-" if value < 0 else ""
+        return f"{sign}~1e{math.floor((value.bit_length() - 1) * math.log10(2))} (an integer)"
+    if isinstance(value, (int, float, str)):
+        return repr(value)
+    if isinstance(value, list):
+        return f"an array of {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return f"a TOML {type(value).__name__}"  # date, time, datetime
+
+
+def _format(path: KeyPath) -> str:
+    """('inputs', 'tau3', 0, 'kind') -> 'inputs.tau3[0].kind'."""
+    text = ""
+    for key in path:
+        text += f"[{key}]" if isinstance(key, int) else f".{key}" if text else key
+    return text
+
+
+# The path of a msgspec.ValidationError is in its message after this documented suffix, as
+# "$.params.stiffness[2]"; the keys in it are the schema's own (unknown keys are refused first).
+_AT = " - at `$"
+
+
+def _error_path(exc: msgspec.ValidationError) -> KeyPath:
+    text = str(exc)
+    if _AT not in text:
+        return ()
+    path: list[str | int] = []
+    for piece in text.rpartition(_AT)[2].rstrip("`").replace("[", ".[").split("."):
+        if piece.startswith("["):
+            path.append(int(piece.strip("[]")))
+        elif piece:
+            path.append(piece)
+    return tuple(path)
+
+
+def _value_at(raw: Any, path: KeyPath) -> Any:
+    for key in path:
+        raw = raw[key]
+    return raw
 
 
 class _Context:
@@ -239,9 +293,9 @@ class _Context:
     def __init__(self, source: str):
         self.source = source
 
-    def error(self, path: str, reason: str, allowed: str | None = None) -> PresetError:
+    def error(self, path: KeyPath, reason: str, allowed: str | None = None) -> PresetError:
         allowed = _allowed(path) if allowed is None else allowed
-        where = f"{self.source}: {path}" if path else self.source
+        where = f"{self.source}: {_format(path)}" if path else self.source
         text = f"{where}: {reason}"
         if allowed:
             text += f" (allowed: {allowed})"
@@ -251,16 +305,25 @@ class _Context:
 # --------------------------------------------------------------------------- checks
 
 
-def _check_numbers(ctx: _Context, value: Any, path: str = "") -> None:
-    """Refuse NaN anywhere, infinities except a segment's ``end = inf``, and |x| > MAX_MAGNITUDE."""
+def _check_raw(ctx: _Context, value: Any, info: mi.Type | None, path: KeyPath = ()) -> None:
+    """Before decoding, by the schema: unknown and missing keys; NaN, infinities (except where the
+    schema allows them) and |x| > MAX_MAGNITUDE anywhere."""
     if isinstance(value, dict):
-        for k, v in value.items():
-            _check_numbers(ctx, v, _join(path, str(k)))
+        fields = _fields(info)
+        if fields is not None:
+            for key in value:
+                if key not in fields:
+                    raise ctx.error(path + (key,), "unknown key", f"keys {', '.join(fields)}")
+            for key, f in fields.items():
+                if f.required and key not in value:
+                    raise ctx.error(path + (key,), "required key is missing")
+        for key, v in value.items():
+            _check_raw(ctx, v, _child(info, key), path + (key,))
     elif isinstance(value, list):
         for i, v in enumerate(value):
-            _check_numbers(ctx, v, f"{path}[{i}]")
+            _check_raw(ctx, v, _child(info, i), path + (i,))
     elif isinstance(value, float) and not math.isfinite(value):
-        if value == math.inf and re.fullmatch(r"inputs\.tau[1-6]\[\d+\]\.end", path):
+        if value == math.inf and INFINITY_ALLOWED.items() <= _unwrap(info)[2].items():
             return
         raise ctx.error(path, f"{value} is not allowed, numbers must be finite")
     elif isinstance(value, (int, float)) and not isinstance(value, bool) and abs(value) > MAX_MAGNITUDE:
@@ -269,99 +332,62 @@ def _check_numbers(ctx: _Context, value: Any, path: str = "") -> None:
         )
 
 
-def _shown(x: float | int) -> str:
-    """A number for a message; a huge TOML integer by its order of magnitude."""
-    if isinstance(x, float) or abs(x) < 10**20:
-        return repr(x)
-    return f"{'-' if x < 0 else ''}~1e{math.floor((x.bit_length() - 1) * math.log10(2))} (an integer)"
-
-
-def _validation_error(ctx: _Context, exc: msgspec.ValidationError) -> PresetError:
-    text = str(exc)
-    m = re.fullmatch(r"(.*?)(?: - at `\$(.*)`)?", text, flags=re.S)
-    reason, raw_path = m.group(1), (m.group(2) or "")
-    path = raw_path.lstrip(".")
-    unknown = re.fullmatch(r"Object contains unknown field `(.*)`", reason)
-    if unknown:
-        table = _TABLES.get(_normalise(path))
-        keys = ", ".join(_fields(table)) if table else ""
-        return ctx.error(_join(path, unknown.group(1)), "unknown key", f"keys {keys}" if keys else "")
-    missing = re.fullmatch(r"Object missing required field `(.*)`", reason)
-    if missing:
-        return ctx.error(_join(path, missing.group(1)), "required key is missing")
-    reason = reason.replace("Expected `array`", "expected an array").replace("Expected `", "expected `")
-    reason = reason.replace("Invalid enum value", "invalid value")
-    return ctx.error(path, reason)
-
-
-_LEADING_NAME = re.compile(r"^([a-z_]+)\b")
-
-
-def _wrap_value_error(ctx: _Context, path: str, fields: tuple[str, ...], exc: ValueError) -> PresetError:
-    """An ArmParams/Segment ValueError with the file and key path prepended."""
-    message = str(exc)
-    m = _LEADING_NAME.match(message)
-    if m and m.group(1) in fields:
-        path = _join(path, m.group(1))
-    return ctx.error(path, message)
-
-
-def _build_params(ctx: _Context, spec: _Params) -> ArmParams:
-    kwargs = {name: getattr(spec, name) for name in _fields(_Params) if getattr(spec, name) is not UNSET}
+def _decode_error(ctx: _Context, exc: msgspec.ValidationError, raw: dict) -> PresetError:
+    """A ValidationError as a PresetError: the path from msgspec, the reason from the schema (a type
+    or bound the value misses) or from the ArmParams/Segment check that refused it."""
+    path = _error_path(exc)
+    cause = exc.__cause__
+    if isinstance(cause, ValueError):  # raised by a dataclass's __post_init__
+        if isinstance(cause, FieldError):
+            path += (cause.field,)
+        return ctx.error(path, str(cause))
+    info = _SCHEMA
+    for key in path:
+        info = _child(info, key)
     try:
-        return ArmParams(**kwargs)
-    except ValueError as exc:
-        raise _wrap_value_error(ctx, "params", _fields(_Params), exc) from None
+        got = f", got {_shown(_value_at(raw, path))}"
+    except (KeyError, IndexError, TypeError):
+        got = ""
+    return ctx.error(path, f"expected {_what(info)}{got}")
 
 
-def _build_schedule(ctx: _Context, spec: _Inputs) -> Schedule:
-    channels = []
-    for name in CHANNEL_NAMES:
-        segments = []
-        for i, s in enumerate(getattr(spec, name)):
-            path = f"inputs.{name}[{i}]"
-            try:
-                seg = Segment(**{f: getattr(s, f) for f in _fields(_Segment)})
-            except ValueError as exc:
-                raise _wrap_value_error(ctx, path, _fields(_Segment), exc) from None
-            segments.append((i, seg))
-        ordered = sorted(segments, key=lambda item: item[1].start)
-        for (ia, a), (ib, b) in zip(ordered, ordered[1:]):
-            if b.start < a.end:
-                raise ctx.error(
-                    f"inputs.{name}[{ib}]",
-                    f"overlaps inputs.{name}[{ia}]: [{b.start}, {b.end}) s and [{a.start}, {a.end}) s",
-                    "segments of one channel at disjoint times [start, end)",
-                )
-        channels.append(tuple(seg for _, seg in segments))
+def _schedule(ctx: _Context, inputs: _Inputs) -> Schedule:
+    channels = tuple(getattr(inputs, name) for name in CHANNEL_NAMES)
     try:
-        return Schedule(tuple(channels))
-    except ValueError as exc:
-        raise ctx.error("inputs", str(exc)) from None
+        return Schedule(channels)
+    except OverlapError as exc:
+        name, segments = CHANNEL_NAMES[exc.channel], channels[exc.channel]
+        a, b = segments[exc.other], segments[exc.index]
+        raise ctx.error(
+            ("inputs", name, exc.index),
+            f"overlaps {_format(('inputs', name, exc.other))}: "
+            f"[{b.start}, {b.end}) s and [{a.start}, {a.end}) s",
+        ) from None
 
 
 def _check_run(ctx: _Context, run: _Run) -> None:
     if run.dt > run.t_end:
-        raise ctx.error("run.dt", f"dt = {run.dt} s is longer than t_end = {run.t_end} s")
+        raise ctx.error(("run", "dt"), f"dt = {run.dt} s is longer than t_end = {run.t_end} s")
+    # The grid rules of octarm_app.simulate._time_grid (private there), named by key here.
     ratio = run.t_end / run.dt  # may be inf for a tiny dt
     if not ratio < MAX_SAMPLES - 0.5:  # i.e. round(ratio) + 1 > MAX_SAMPLES
         samples = f"{round(ratio) + 1:,}" if ratio < 1e15 else f"about {ratio:.3g}"
         samples = samples if math.isfinite(ratio) else "too many"
         raise ctx.error(
-            "run.t_end",
+            ("run", "t_end"),
             f"t_end = {run.t_end} s with dt = {run.dt} s gives {samples} samples, "
             f"more than MAX_SAMPLES = {MAX_SAMPLES:,}",
         )
     n = round(ratio)
     if abs(n * run.dt - run.t_end) > 1e-9 * run.t_end:
-        raise ctx.error("run.t_end", f"t_end = {run.t_end} s is not a whole multiple of dt = {run.dt} s")
+        raise ctx.error(("run", "t_end"), f"t_end = {run.t_end} s is not a whole multiple of dt = {run.dt} s")
 
 
 def _check_initial(ctx: _Context, initial: _Initial, params: ArmParams) -> None:
     for i, d in enumerate(initial.q0[:3]):
         if d <= params.min_length:
             raise ctx.error(
-                f"initial.q0[{i}]",
+                ("initial", "q0", i),
                 f"section length d{i + 1} = {d} m must be > params.min_length = {params.min_length} m",
             )
 
@@ -369,7 +395,7 @@ def _check_initial(ctx: _Context, initial: _Initial, params: ArmParams) -> None:
 def _check_description(ctx: _Context, text: str) -> str:
     text = text.strip()
     if not text or "\n" in text:
-        raise ctx.error("description", "must be one non-empty line")
+        raise ctx.error(("description",), "must be one non-empty line")
     return text
 
 
@@ -413,22 +439,22 @@ def parse_preset(text: str, source: str, name: str) -> Preset:
     try:
         raw = tomllib.loads(text)
     except ValueError as exc:  # TOMLDecodeError, or an integer too long to convert
-        raise ctx.error("", f"not valid TOML: {exc}", "") from None
-    _check_numbers(ctx, raw)
+        raise ctx.error((), f"not valid TOML: {exc}", "") from None
+    _check_raw(ctx, raw, _SCHEMA)
     try:
         doc = msgspec.convert(raw, _Document)
     except msgspec.ValidationError as exc:
-        raise _validation_error(ctx, exc) from None
+        raise _decode_error(ctx, exc, raw) from None
     description = _check_description(ctx, doc.description)
-    params = _build_params(ctx, doc.params)
+    params = doc.params
     _check_run(ctx, doc.run)
     _check_initial(ctx, doc.initial, params)
-    schedule = _build_schedule(ctx, doc.inputs)
+    schedule = _schedule(ctx, doc.inputs)
     q0 = np.array(doc.initial.q0, dtype=float)
     qd0 = np.array(doc.initial.qd0, dtype=float)
     q0.setflags(write=False)
     qd0.setflags(write=False)
-    if doc.sliders is UNSET:
+    if doc.sliders is None:
         tau_range = _default_tau_range(params, q0, schedule)
     else:
         tau_range = tuple(float(x) for x in doc.sliders.tau_range)
