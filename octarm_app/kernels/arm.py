@@ -1,9 +1,11 @@
 """Numba kernels of the arm model: geometry, mass matrix, bias and generalized forces.
 
 Everything here is a pure function on float arrays (no Python objects, no I/O),
-compiled with ``nogil=True`` so that the browser app can run it in a thread
-beside its web server. The equations are those of MODEL.md; `docs/model.md`
-maps each one to the function below that implements it.
+compiled with the options of `_jit` (``nogil=True``, so that the browser app
+can run it in a thread beside its web server; IEEE arithmetic except for
+`arm_terms`, whose fastmath flags `_jit` explains). The equations are those
+of MODEL.md; `docs/model.md` maps each one to the function below that
+implements it.
 
 Conventions (MODEL.md, Geometry):
     q = [d1, d2, d3, k1, k2, k3]; section i has bending angle theta_i = k_i d_i,
@@ -21,8 +23,8 @@ complex-step derivative of `arm_terms` gives dM/dq to machine precision, which
 import math
 
 import numpy as np
-from numba import njit
 
+from ._jit import fastmath_kernel, kernel
 from .layout import (
     N_DOF,
     P_DAMPING,
@@ -71,7 +73,7 @@ def _series_coefficients():
 SERIES_RE, SERIES_IM = _series_coefficients()
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def _horner(coeffs, n, x2):
     acc = coeffs[n, _N_TERMS - 1] * x2
     for j in range(_N_TERMS - 2, 0, -1):
@@ -79,7 +81,7 @@ def _horner(coeffs, n, x2):
     return acc + coeffs[n, 0]
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def arc_functions(a):
     """cos a, sin a and the arc integrals S, C, S', C', S'', C'' at angle ``a``.
 
@@ -91,7 +93,7 @@ def arc_functions(a):
     return arc_functions_cs(a, np.cos(a), np.sin(a))
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def arc_functions_cs(a, c, s):
     """`arc_functions` with c = cos(a) and s = sin(a) already known."""
     if abs(a) < SERIES_RADIUS:
@@ -112,7 +114,7 @@ def arc_functions_cs(a, c, s):
     return c, s, e0r, e0i, -e1i, e1r, -e2r, -e2i
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def _local_point(u, d, k, dd, kd, c, s):
     """Position and time derivatives of w_i(u) in the section's start frame.
 
@@ -138,7 +140,7 @@ def _local_point(u, d, k, dd, kd, c, s):
     return wx, wz, wdx, wdz, wkx, wkz, wdotx, wdotz, waccx, waccz
 
 
-@njit(cache=True, nogil=True, fastmath={"contract", "reassoc"})
+@fastmath_kernel
 def arm_terms(q, qd, pvec, M, h, G):
     """Mass matrix, bias force and gravity force at (q, q'); returns the gravity potential.
 
@@ -293,7 +295,7 @@ def arm_terms(q, qd, pvec, M, h, G):
     return potential
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def cholesky_solve(A, b, x):
     """Solve A x = b for symmetric positive definite A (overwritten by its factor).
 
@@ -326,7 +328,7 @@ def cholesky_solve(A, b, x):
     return True
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def generalized_force(q, qd, tau, pvec, h, G, out):
     """out = tau - h - D q' - K (q - q0) - G: the right-hand side of M q'' = out."""
     for j in range(N_DOF):
@@ -339,7 +341,7 @@ def generalized_force(q, qd, tau, pvec, h, G, out):
         )
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def forward_dynamics_into(q, qd, tau, pvec, qdd, M, h, G, rhs):
     """q'' from M q'' + V q' + D q' + K (q - q0) + G = tau (MODEL.md, Energy).
 
@@ -352,7 +354,7 @@ def forward_dynamics_into(q, qd, tau, pvec, qdd, M, h, G, rhs):
     return cholesky_solve(M, rhs, qdd)
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def forward_dynamics_kernel(q, qd, tau, pvec, qdd):
     M = np.empty((N_DOF, N_DOF))
     h = np.empty(N_DOF)
@@ -361,7 +363,7 @@ def forward_dynamics_kernel(q, qd, tau, pvec, qdd):
     return forward_dynamics_into(q, qd, tau, pvec, qdd, M, h, G, rhs)
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def energy_kernel(q, qd, pvec):
     """(kinetic, potential) energy [J]; potential = springs + gravity."""
     M = np.empty((N_DOF, N_DOF))
@@ -380,7 +382,7 @@ def energy_kernel(q, qd, pvec):
 COMPLEX_STEP = 1e-30
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def mass_matrix_derivatives(q, pvec, dM):
     """dM[l] = dM/dq_l (6x6x6), by complex-step differentiation of `arm_terms`."""
     qc = np.empty(N_DOF, dtype=np.complex128)
@@ -398,7 +400,7 @@ def mass_matrix_derivatives(q, pvec, dM):
                 dM[l, a, b] = Mc[a, b].imag / COMPLEX_STEP
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def coriolis_kernel(q, qd, pvec, V):
     """Christoffel-form V(q, q') (MODEL.md, Energy): V = (M' + A - A^T) / 2, A = d(M q')/dq."""
     dM = np.empty((N_DOF, N_DOF, N_DOF))
@@ -415,7 +417,7 @@ def coriolis_kernel(q, qd, pvec, V):
             V[a, b] = 0.5 * (mdot + a_ab - a_ba)
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def _section_point(px, pz, phi, d, k, u):
     """(x, z) of the point at fraction u of a section that starts at (px, pz) with heading phi."""
     _, _, S, C, _, _, _, _ = arc_functions(u * k * d)
@@ -424,7 +426,7 @@ def _section_point(px, pz, phi, d, k, u):
     return px + d * u * (c * S - s * C), pz + d * u * (s * S + c * C)
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def tip_pose_kernel(q):
     """(x, z, heading) of the tip [m, m, rad]."""
     px = 0.0
@@ -436,7 +438,7 @@ def tip_pose_kernel(q):
     return px, pz, phi
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def backbone_kernel(q, out):
     """Fill out (n, 3) with n backbone points, equally spaced in arc length, base to tip.
 
@@ -463,7 +465,7 @@ def backbone_kernel(q, out):
         out[j, 1] = 0.0
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def trajectory_outputs_kernel(q, qd, pvec, out):
     """Per sample: tip x, tip z [m], tip heading [rad], kinetic, potential energy [J].
 
@@ -474,7 +476,7 @@ def trajectory_outputs_kernel(q, qd, pvec, out):
         out[j, 3], out[j, 4] = energy_kernel(q[j], qd[j], pvec)
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def section_samples_kernel(q, out_xyz, out_heading):
     """Points and headings at u = j / (n - 1) along each section, for drawing.
 

@@ -4,13 +4,16 @@ The state is y = [q, q'] (12 entries). The inputs tau(t) come from a schedule
 table (`octarm_app.schedule.Schedule.table`), evaluated by `tau_at`, so a
 whole trajectory runs without returning to Python. Each loop stops at the
 first sample where the state fails `state_status` and reports why.
+Compiled with the options of `_jit`: nogil, and no fastmath, since
+`state_status` and the step control rely on NaN and inf behaving as IEEE 754
+says.
 """
 
 import math
 
 import numpy as np
-from numba import njit
 
+from ._jit import kernel
 from .arm import forward_dynamics_into
 from .layout import (
     COL_AMPLITUDE,
@@ -38,7 +41,7 @@ from .layout import (
 )
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def tau_at(t, table, tau, left=False):
     """Fill tau (6) with the inputs at time t [s]: each segment acts on [start, end).
 
@@ -66,7 +69,7 @@ def tau_at(t, table, tau, left=False):
         tau[int(table[r, COL_CHANNEL])] += value
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def state_status(y, pvec):
     """STATUS_OK, or why the state y = [q, q'] cannot be integrated further."""
     for j in range(N_STATE):
@@ -78,7 +81,7 @@ def state_status(y, pvec):
     return STATUS_OK
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def state_rate(t, y, pvec, table, left, tau, ydot, M, h, G, rhs):
     """y' = [q', q''] at time t (inputs from the left if ``left``); False if M is not positive definite."""
     tau_at(t, table, tau, left)
@@ -87,7 +90,7 @@ def state_rate(t, y, pvec, table, left, tau, ydot, M, h, G, rhs):
     return forward_dynamics_into(y[:N_DOF], y[N_DOF:], tau, pvec, ydot[N_DOF:], M, h, G, rhs)
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau):
     """Classical RK4 stepping from sample to sample of t_grid (fixed step in practice).
 
@@ -171,7 +174,7 @@ MIN_FACTOR = 0.2
 MAX_FACTOR = 5.0
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def dp54_integrate(
     y0, t_out, breaks, pvec, table, rtol, atol, h_init, h_min, max_steps, out_y, out_tau, stats
 ):
@@ -183,7 +186,7 @@ def dp54_integrate(
     )
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def dp54_advance(
     y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y, out_tau, stats, last
 ):
