@@ -6,10 +6,9 @@ Nodes are created once and then updated in place (assigning ``.points``,
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import viser
+import viser.transforms as vtf
 
 from ..engine import Snapshot
 from ..model import backbone, section_samples
@@ -31,9 +30,13 @@ def motion_plane_lines(x_range=(-0.3, 1.5), z_range=(-0.9, 0.9), cell: float = 0
     return np.array(vertical + horizontal, dtype=np.float32)
 
 
-def _y_rotation(angle: float) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) turning +x toward +z by ``angle`` [rad] (about -y)."""
-    return (math.cos(angle / 2), 0.0, -math.sin(angle / 2), 0.0)
+def _tip_wxyz(angle: float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of the tip frame: +x turned toward +z by the heading ``angle`` [rad].
+
+    Turning +x toward +z is a rotation about -y (the right-hand rule about +y turns +z
+    toward +x), hence the minus sign.
+    """
+    return vtf.SO3.from_y_radians(-angle).wxyz
 
 
 class ArmScene:
@@ -80,7 +83,7 @@ class ArmScene:
             snapshot.diagnostics.tip if snapshot.diagnostics else (xyz[2, -1, 0], xyz[2, -1, 2], 0.0)
         )
         self.tip = scene.add_frame(
-            "/arm/tip", axes_length=0.06, axes_radius=0.004, position=(x, 0.0, z), wxyz=_y_rotation(angle)
+            "/arm/tip", axes_length=0.06, axes_radius=0.004, position=(x, 0.0, z), wxyz=_tip_wxyz(angle)
         )
         self._frame_camera(server, q)
 
@@ -107,4 +110,4 @@ class ArmScene:
             tube.vertices = tube_vertices(xyz[i], heading[i], radius)
         angle = float(heading[2, -1])
         self.tip.position = (float(xyz[2, -1, 0]), 0.0, float(xyz[2, -1, 2]))
-        self.tip.wxyz = _y_rotation(angle)
+        self.tip.wxyz = _tip_wxyz(angle)
