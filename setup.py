@@ -10,5 +10,6 @@ from setuptools import find_packages, setup
 setup(
     packages=find_packages(include=["octarm_app", "octarm_app.*"]) + ["octarm_app.static_presets"],
     package_dir={"octarm_app.static_presets": "static_presets"},
-    package_data={"octarm_app.static_presets": ["*.toml"]},
+    # py.typed: the package's type hints are part of its API (PEP 561).
+    package_data={"octarm_app": ["py.typed"], "octarm_app.static_presets": ["*.toml"]},
 )
