@@ -14,7 +14,26 @@ from .params import ArmParams
 
 
 def vector6(name: str, value) -> np.ndarray:
-    """``value`` as 6 finite floats, or a ValueError naming ``name``."""
+    """``value`` as 6 finite floats.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, which the error message gives.
+    value : array_like
+        Six numbers, in the units of the quantity they stand for.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        A new float array.
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is not 6 numbers or an entry is not finite; the message
+        names ``name`` (and the first entry that is not finite).
+    """
     try:
         x = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -28,7 +47,28 @@ def vector6(name: str, value) -> np.ndarray:
 
 
 def check_configuration(q, min_length: float, name: str = "q") -> np.ndarray:
-    """q as a float array, or ValueError if it is not a valid configuration."""
+    """``q`` as a valid configuration [d1, d2, d3, k1, k2, k3].
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Section lengths d1, d2, d3 [m] and curvatures k1, k2, k3 [1/m].
+    min_length : float
+        Smallest admissible section length [m]: every d_i must be greater.
+    name : str, optional
+        The argument's name in error messages (default ``"q"``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        ``q`` as a new float array.
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is not 6 finite numbers, or a section length is not greater
+        than ``min_length`` (the message names the section).
+    """
     q = vector6(name, q)
     short = q[:3] <= min_length
     if short.any():
@@ -55,17 +95,95 @@ def _terms(q, qd, params):
 
 
 def mass_matrix(q, params: ArmParams) -> np.ndarray:
-    """M(q) (6x6, symmetric positive definite) [kg, kg m, kg m^2 blocks]."""
+    """Mass matrix M(q) of the kinetic energy K = 1/2 q'^T M(q) q'.
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        greater than ``params.min_length``, and curvatures [1/m].
+    params : ArmParams
+        Physical parameters of the arm.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6, 6)
+        M(q), symmetric positive definite. Units by block: [kg] between two
+        lengths, [kg m^2] between a length and a curvature, [kg m^4] between
+        two curvatures.
+
+    Raises
+    ------
+    TypeError
+        If ``params`` is not an `ArmParams`.
+    ValueError
+        If an argument is not 6 finite numbers, or a section length is not
+        greater than ``params.min_length``; the message names the argument.
+    """
     return _terms(q, np.zeros(6), params)[3]
 
 
 def bias_forces(q, qd, params: ArmParams) -> np.ndarray:
-    """h = V(q, q') q', the Coriolis and centripetal forces (6) [N, N m^2]."""
+    """Coriolis and centripetal forces h = V(q, q') q'.
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        greater than ``params.min_length``, and curvatures [1/m].
+    qd : array_like, shape (6,)
+        Rates q' of the lengths [m/s] and of the curvatures [1/(m s)].
+    params : ArmParams
+        Physical parameters of the arm.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        h: forces on the lengths [N] and generalized forces on the
+        curvatures [N m^2].
+
+    Raises
+    ------
+    TypeError
+        If ``params`` is not an `ArmParams`.
+    ValueError
+        If an argument is not 6 finite numbers, or a section length is not
+        greater than ``params.min_length``; the message names the argument.
+    """
     return _terms(q, qd, params)[4]
 
 
 def coriolis_matrix(q, qd, params: ArmParams) -> np.ndarray:
-    """V(q, q') in Christoffel form (6x6): M' - 2V is skew-symmetric (MODEL.md, Energy)."""
+    """Coriolis matrix V(q, q') in Christoffel form (MODEL.md, Energy).
+
+    M' - 2V is skew-symmetric, and ``coriolis_matrix(q, qd, params) @ qd``
+    equals `bias_forces` to rounding.
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        greater than ``params.min_length``, and curvatures [1/m].
+    qd : array_like, shape (6,)
+        Rates q' of the lengths [m/s] and of the curvatures [1/(m s)].
+    params : ArmParams
+        Physical parameters of the arm.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6, 6)
+        V(q, q'), in the units of M per second ([kg/s], [kg m^2/s] and
+        [kg m^4/s] blocks, as in `mass_matrix`), so that V q' is in [N] and
+        [N m^2].
+
+    Raises
+    ------
+    TypeError
+        If ``params`` is not an `ArmParams`.
+    ValueError
+        If an argument is not 6 finite numbers, or a section length is not
+        greater than ``params.min_length``; the message names the argument.
+    """
     params = _check_params(params)
     q = check_configuration(q, params.min_length)
     qd = vector6("qd", qd)
@@ -75,7 +193,30 @@ def coriolis_matrix(q, qd, params: ArmParams) -> np.ndarray:
 
 
 def mass_matrix_derivatives(q, params: ArmParams) -> np.ndarray:
-    """dM/dq (6x6x6), index [l] = dM/dq_l, exact to rounding (complex step)."""
+    """Partial derivatives dM/dq of the mass matrix, exact to rounding (complex step).
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        greater than ``params.min_length``, and curvatures [1/m].
+    params : ArmParams
+        Physical parameters of the arm.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6, 6, 6)
+        Entry [l] is dM/dq_l: the units of `mass_matrix` divided by [m] for
+        l = 0, 1, 2 (lengths) and by [1/m] for l = 3, 4, 5 (curvatures).
+
+    Raises
+    ------
+    TypeError
+        If ``params`` is not an `ArmParams`.
+    ValueError
+        If an argument is not 6 finite numbers, or a section length is not
+        greater than ``params.min_length``; the message names the argument.
+    """
     params = _check_params(params)
     q = check_configuration(q, params.min_length)
     dM = np.empty((6, 6, 6))
@@ -84,7 +225,32 @@ def mass_matrix_derivatives(q, params: ArmParams) -> np.ndarray:
 
 
 def generalized_forces(q, qd, params: ArmParams) -> np.ndarray:
-    """D q' + K (q - q0) + G(q): damping, springs and gravity (6) [N, N m^2]."""
+    """Damping, spring and gravity forces D q' + K (q - q0) + G(q).
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        greater than ``params.min_length``, and curvatures [1/m].
+    qd : array_like, shape (6,)
+        Rates q' of the lengths [m/s] and of the curvatures [1/(m s)].
+    params : ArmParams
+        Physical parameters of the arm.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        Forces on the lengths [N] and generalized forces on the
+        curvatures [N m^2].
+
+    Raises
+    ------
+    TypeError
+        If ``params`` is not an `ArmParams`.
+    ValueError
+        If an argument is not 6 finite numbers, or a section length is not
+        greater than ``params.min_length``; the message names the argument.
+    """
     q, qd, params, _, _, G, _ = _terms(q, qd, params)
     return (
         np.asarray(params.damping) * qd
@@ -94,7 +260,35 @@ def generalized_forces(q, qd, params: ArmParams) -> np.ndarray:
 
 
 def forward_dynamics(q, qd, tau, params: ArmParams) -> np.ndarray:
-    """q'' from M q'' + V q' + D q' + K (q - q0) + G = tau (6) [m/s^2, 1/(m s^2)]."""
+    """Accelerations q'' from M q'' + V q' + D q' + K (q - q0) + G = tau.
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        greater than ``params.min_length``, and curvatures [1/m].
+    qd : array_like, shape (6,)
+        Rates q' of the lengths [m/s] and of the curvatures [1/(m s)].
+    tau : array_like, shape (6,)
+        Inputs: forces on the lengths [N] and generalized forces on the
+        curvatures [N m^2].
+    params : ArmParams
+        Physical parameters of the arm.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        q'': accelerations of the lengths [m/s^2] and of the curvatures
+        [1/(m s^2)].
+
+    Raises
+    ------
+    TypeError
+        If ``params`` is not an `ArmParams`.
+    ValueError
+        If an argument is not 6 finite numbers, a section length is not
+        greater than ``params.min_length``, or M(q) is not positive definite.
+    """
     params = _check_params(params)
     q = check_configuration(q, params.min_length)
     qd = vector6("qd", qd)
@@ -106,7 +300,33 @@ def forward_dynamics(q, qd, tau, params: ArmParams) -> np.ndarray:
 
 
 def energy(q, qd, params: ArmParams) -> tuple[float, float]:
-    """(kinetic, potential) energy [J]; potential = springs + gravity (zero at the base height)."""
+    """Kinetic and potential energy of the arm.
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        greater than ``params.min_length``, and curvatures [1/m].
+    qd : array_like, shape (6,)
+        Rates q' of the lengths [m/s] and of the curvatures [1/(m s)].
+    params : ArmParams
+        Physical parameters of the arm.
+
+    Returns
+    -------
+    kinetic : float
+        K = 1/2 q'^T M(q) q' [J].
+    potential : float
+        Springs plus gravity [J]; the gravity part is zero at the base height.
+
+    Raises
+    ------
+    TypeError
+        If ``params`` is not an `ArmParams`.
+    ValueError
+        If an argument is not 6 finite numbers, or a section length is not
+        greater than ``params.min_length``; the message names the argument.
+    """
     params = _check_params(params)
     q = check_configuration(q, params.min_length)
     qd = vector6("qd", qd)
@@ -114,15 +334,52 @@ def energy(q, qd, params: ArmParams) -> tuple[float, float]:
 
 
 def tip_pose(q) -> tuple[float, float, float]:
-    """(x, z, heading) of the tip in the base frame [m, m, rad]."""
+    """Pose of the tip in the base frame.
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        > 0, and curvatures [1/m].
+
+    Returns
+    -------
+    x, z : float
+        Tip position [m].
+    heading : float
+        Tangent angle at the tip [rad], from +x toward +z (the sum of the
+        bending angles k_i d_i).
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is not 6 finite numbers, or a section length is not > 0.
+    """
     q = check_configuration(q, 0.0)
     return arm.tip_pose_kernel(q)
 
 
 def backbone(q, n: int = 64) -> np.ndarray:
-    """n >= 2 backbone points (n, 3), base to tip, equally spaced in arc length [m].
+    """Points along the backbone, base to tip, equally spaced in arc length.
 
-    Rows are (x, y, z) in the base frame with y = 0 (the bending axis).
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        > 0, and curvatures [1/m].
+    n : int, optional
+        Number of points, at least 2 (default 64).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 3)
+        Rows (x, y, z) in the base frame [m], with y = 0 (the bending axis).
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is not 6 finite numbers, a section length is not > 0, or
+        ``n`` is not an integer >= 2.
     """
     q = check_configuration(q, 0.0)
     if not isinstance(n, (int, np.integer)) or n < 2:
@@ -133,7 +390,29 @@ def backbone(q, n: int = 64) -> np.ndarray:
 
 
 def section_samples(q, n: int = 16) -> tuple[np.ndarray, np.ndarray]:
-    """Points (3, n, 3) [m] and tangent headings (3, n) [rad] at u = j/(n-1) of each section."""
+    """Points and tangent headings at u = j / (n - 1), j = 0 .. n - 1, of each section.
+
+    Parameters
+    ----------
+    q : array_like, shape (6,)
+        Configuration [d1, d2, d3, k1, k2, k3]: section lengths [m], each
+        > 0, and curvatures [1/m].
+    n : int, optional
+        Samples per section, at least 2 (default 16).
+
+    Returns
+    -------
+    xyz : numpy.ndarray, shape (3, n, 3)
+        Points (x, 0, z) in the base frame [m], section by section.
+    heading : numpy.ndarray, shape (3, n)
+        Tangent angles at those points [rad], from +x toward +z.
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is not 6 finite numbers, a section length is not > 0, or
+        ``n`` is not an integer >= 2.
+    """
     q = check_configuration(q, 0.0)
     if not isinstance(n, (int, np.integer)) or n < 2:
         raise ValueError(f"n must be an integer >= 2, got {n!r}")
