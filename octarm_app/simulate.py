@@ -180,21 +180,73 @@ def simulate(
     max_steps: int = DEFAULT_MAX_STEPS,
     progress: Callable[[float, float], None] | None = None,
 ) -> Trajectory:
-    """Integrate the arm from (q0, qd0) over [0, t_end], sampled every dt [s].
+    """Integrate the arm from (q0, qd0) over [0, t_end], sampled every dt.
 
-    tau: a `Schedule`, a constant 6-vector, None (zero), or a callable
-        ``tau(t, q, qd) -> (6,)``. A callable is sampled at each output time
-        and held over the interval (a digital controller running at 1/dt).
-    method: "rk4" (fixed step dt), "adaptive" (Dormand-Prince 5(4) with
-        rtol/atol; dt is only the output spacing) or "scipy" (solve_ivp
-        DOP853 over the same right-hand side, the validation reference).
-    progress: if given, the run is split into chunks of `PROGRESS_CHUNK`
-        samples and ``progress(t_done, t_end)`` is called after each one
-        (a KeyboardInterrupt between chunks stops the run).
+    Parameters
+    ----------
+    params : ArmParams
+        Physical parameters of the arm.
+    q0 : array_like, shape (6,)
+        Initial configuration [d1, d2, d3, k1, k2, k3]: section lengths [m],
+        each greater than ``params.min_length``, and curvatures [1/m].
+    qd0 : array_like, shape (6,), optional
+        Initial rates [m/s] and [1/(m s)]; None (default) starts at rest.
+    tau : Schedule, array_like of shape (6,), callable or None, optional
+        Inputs: forces on the lengths [N] and generalized forces on the
+        curvatures [N m^2]. A `Schedule`, a constant 6-vector, None (zero, the
+        default), or a callable ``tau(t, q, qd) -> (6,)`` of the time [s] and
+        the state, sampled at each output time and held over the interval (a
+        digital controller running at 1/dt).
+    t_end : float, optional
+        Duration [s], > 0 and a whole multiple of ``dt`` (default 5.0).
+    dt : float, optional
+        Sample spacing [s], > 0 (default 1e-3); also the step of "rk4".
+    method : {"rk4", "adaptive", "scipy"}, optional
+        "rk4" (classical Runge-Kutta, fixed step dt; the default), "adaptive"
+        (Dormand-Prince 5(4) with error control; dt is only the output
+        spacing) or "scipy" (``scipy.integrate.solve_ivp`` DOP853 over the same
+        right-hand side, the validation reference).
+    rtol, atol : float, optional
+        Relative and absolute tolerances, > 0, of "adaptive" and "scipy"
+        (defaults `DEFAULT_RTOL` = 1e-8 and `DEFAULT_ATOL` = 1e-10). The error
+        of each state entry is measured against atol + rtol |y|, so atol is in
+        the entry's units ([m], [1/m], [m/s], [1/(m s)]).
+    max_steps : int, optional
+        Step budget of "adaptive", accepted plus rejected steps (default
+        `DEFAULT_MAX_STEPS` = 10,000,000).
+    progress : callable, optional
+        ``progress(t_done, t_end)`` [s, s]. If given, the run is split into
+        chunks of `PROGRESS_CHUNK` (500) samples (single samples with a
+        callable ``tau``) and ``progress`` is called after each one; a
+        KeyboardInterrupt takes effect between chunks.
 
-    Raises SimulationError, with the valid part of the trajectory attached,
-    if the state leaves the model's domain (MODEL.md, Validity), and
-    ValueError for a grid of more than `MAX_SAMPLES` (5,000,000) samples.
+    Returns
+    -------
+    Trajectory
+        The samples at t = 0, dt, ..., t_end. Its ``info`` records the method,
+        dt, t_end, the tolerances, the input schedule, the step counts
+        (``steps``, ``rejected_steps``, ``rhs_evaluations``) and ``status``
+        ("ok").
+
+    Raises
+    ------
+    TypeError
+        If ``params`` is not an `ArmParams`.
+    ValueError
+        If ``method`` is unknown, rtol or atol is not > 0, q0, qd0 or a
+        constant tau is not 6 finite numbers (or a section of q0 is not longer
+        than ``params.min_length``), t_end or dt is not a finite number > 0,
+        t_end is not a whole multiple of dt, the grid has more than
+        `MAX_SAMPLES` (5,000,000) samples (checked before anything is
+        allocated), or a callable tau returns something else than 6 finite
+        numbers.
+    SimulationError
+        If the state leaves the model's domain (MODEL.md, Validity): a section
+        reaches ``params.min_length``, the state stops being finite or M stops
+        being positive definite; or if "adaptive" spends ``max_steps`` or its
+        step collapses. Its ``trajectory`` holds every valid sample up to the
+        stop, its ``status`` the reason's code (`kernels.layout`), and its
+        message says what to do.
     """
     if not isinstance(params, ArmParams):
         raise TypeError(f"params must be an ArmParams, got {type(params).__name__}")
@@ -280,9 +332,30 @@ def _run_in_chunks(run_piece, y0, t_grid, chunk, progress):
 def simulate_preset(
     preset: Preset, t_end: float | None = None, dt: float | None = None, method: Method | None = None, **kw
 ) -> Trajectory:
-    """Run a preset's scenario (optionally with another t_end, dt or method); returns a `Trajectory`.
+    """Run a preset's scenario, optionally with another t_end, dt or method.
 
-    Other keywords (rtol, atol, max_steps, progress) go to `simulate`.
+    Parameters
+    ----------
+    preset : Preset
+        The arm, its initial state, its inputs and its run settings.
+    t_end : float, optional
+        Duration [s]; None (default) takes the preset's.
+    dt : float, optional
+        Sample spacing [s]; None (default) takes the preset's.
+    method : {"rk4", "adaptive", "scipy"}, optional
+        Integrator; None (default) takes the preset's.
+    **kw
+        ``rtol``, ``atol``, ``max_steps`` and ``progress``, passed to `simulate`.
+
+    Returns
+    -------
+    Trajectory
+        As `simulate` returns it.
+
+    Raises
+    ------
+    ValueError, SimulationError
+        As `simulate` raises them.
     """
     return simulate(
         preset.params,

@@ -53,13 +53,32 @@ def describe_status(status: int, t: float, y: np.ndarray, params: ArmParams) -> 
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Samples of a run: t (n,) [s], q (n, 6), qd (n, 6), tau (n, 6).
+    """Samples of a run, and how they were made (frozen; the fields are its attributes).
 
-    ``info`` records how it was made (method, dt, tolerances, step counts,
-    the input schedule) for the CSV sidecar. ``outputs`` (n, 5) may carry the
-    tip pose and energies computed when the samples were taken (the browser
-    app does this, since its parameters can change during a run); otherwise
-    they are computed from ``params`` on first use.
+    ``len(trajectory)`` is the number of samples n.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (n,)
+        Sample times [s].
+    q : numpy.ndarray, shape (n, 6)
+        Configurations: section lengths d1, d2, d3 [m] and curvatures
+        k1, k2, k3 [1/m].
+    qd : numpy.ndarray, shape (n, 6)
+        Rates of the lengths [m/s] and of the curvatures [1/(m s)].
+    tau : numpy.ndarray, shape (n, 6)
+        Inputs at the sample times: forces on the lengths [N] and generalized
+        forces on the curvatures [N m^2].
+    params : ArmParams
+        The arm's parameters, from which `tip` and the energies are computed.
+    info : dict, optional
+        How the samples were made, for the CSV sidecar: method, dt,
+        tolerances, step counts, the input schedule, status (default empty).
+    outputs : numpy.ndarray, shape (n, 5), optional
+        Per sample: tip x [m], tip z [m], tip heading [rad], kinetic and
+        potential energy [J], computed when the samples were taken (the
+        browser app does this, since its parameters can change during a run).
+        None (default): computed from ``params`` on first use.
     """
 
     t: np.ndarray
@@ -85,14 +104,33 @@ class Trajectory:
 
     @property
     def tip(self) -> np.ndarray:
-        """(n, 3): tip x [m], tip z [m], tip heading [rad]."""
+        """Tip pose at each sample.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+            Tip x [m], tip z [m] and tip heading [rad] (from +x toward +z).
+        """
         return self._outputs[:, :3]
 
     @property
     def kinetic_energy(self) -> np.ndarray:
+        """Kinetic energy at each sample.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+            K = 1/2 q'^T M(q) q' [J].
+        """
         return self._outputs[:, 3]
 
     @property
     def potential_energy(self) -> np.ndarray:
-        """Springs + gravity [J]."""
+        """Potential energy at each sample.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+            Springs plus gravity [J]; the gravity part is zero at the base height.
+        """
         return self._outputs[:, 4]
