@@ -40,22 +40,43 @@ def _as_schedule(tau: TauInput) -> Schedule | Callable:
     return Schedule.constant(vector6("tau", tau))
 
 
-def _time_grid(t_end: float, dt: float) -> np.ndarray:
+class TimeGridError(ValueError):
+    """A t_end / dt pair that gives no grid; ``key`` names the one at fault ("t_end" or "dt")."""
+
+    def __init__(self, message: str, key: str):
+        super().__init__(message)
+        self.key = key
+
+
+def grid_intervals(t_end: float, dt: float) -> int:
+    """The number of dt intervals in [0, t_end], checked: the one rule for a run's time grid.
+
+    Raises `TimeGridError` unless both are finite numbers > 0 [s], dt <= t_end,
+    t_end is a whole multiple of dt (to 1e-9 relative) and the grid has at most
+    `MAX_SAMPLES` samples. Preset files are checked with it too.
+    """
     for name, x in (("t_end", t_end), ("dt", dt)):
-        if not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
-            raise ValueError(f"{name} must be a finite number > 0 s, got {x!r}")
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
+            raise TimeGridError(f"{name} must be a finite number > 0 s, got {x!r}", name)
+    if dt > t_end:
+        raise TimeGridError(f"dt = {dt} s is longer than t_end = {t_end} s", "dt")
     ratio = t_end / dt  # may be inf for a tiny dt
     if not ratio < MAX_SAMPLES - 0.5:  # i.e. round(ratio) + 1 > MAX_SAMPLES
         samples = f"{round(ratio) + 1:,}" if ratio < 1e15 else f"about {ratio:.3g}"
         samples = samples if math.isfinite(ratio) else "too many"
-        raise ValueError(
+        raise TimeGridError(
             f"t_end = {t_end} s with dt = {dt} s gives {samples} samples, more than "
-            f"MAX_SAMPLES = {MAX_SAMPLES:,}: raise dt or shorten t_end"
+            f"MAX_SAMPLES = {MAX_SAMPLES:,}: raise dt or shorten t_end",
+            "t_end",
         )
     n = round(ratio)
-    if n < 1 or abs(n * dt - t_end) > 1e-9 * t_end:
-        raise ValueError(f"t_end = {t_end} s must be a whole multiple of dt = {dt} s")
-    return np.arange(n + 1) * dt
+    if abs(n * dt - t_end) > 1e-9 * t_end:
+        raise TimeGridError(f"t_end = {t_end} s is not a whole multiple of dt = {dt} s", "t_end")
+    return n
+
+
+def _time_grid(t_end: float, dt: float) -> np.ndarray:
+    return np.arange(grid_intervals(t_end, dt) + 1) * dt
 
 
 def _run_table(method, y0, t_grid, schedule_table, breaks, pvec, rtol, atol, max_steps):

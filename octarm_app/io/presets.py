@@ -60,7 +60,7 @@ from ..model import mass_matrix
 from ..params import ArmParams, FieldError, Vec6, Vec6Positive
 from ..preset import Preset
 from ..schedule import INFINITY_ALLOWED, OverlapError, Schedule, Segment
-from ..simulate import MAX_SAMPLES
+from ..simulate import MAX_SAMPLES, TimeGridError, grid_intervals
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -366,21 +366,10 @@ def _schedule(ctx: _Context, inputs: _Inputs) -> Schedule:
 
 
 def _check_run(ctx: _Context, run: _Run) -> None:
-    if run.dt > run.t_end:
-        raise ctx.error(("run", "dt"), f"dt = {run.dt} s is longer than t_end = {run.t_end} s")
-    # The grid rules of octarm_app.simulate._time_grid (private there), named by key here.
-    ratio = run.t_end / run.dt  # may be inf for a tiny dt
-    if not ratio < MAX_SAMPLES - 0.5:  # i.e. round(ratio) + 1 > MAX_SAMPLES
-        samples = f"{round(ratio) + 1:,}" if ratio < 1e15 else f"about {ratio:.3g}"
-        samples = samples if math.isfinite(ratio) else "too many"
-        raise ctx.error(
-            ("run", "t_end"),
-            f"t_end = {run.t_end} s with dt = {run.dt} s gives {samples} samples, "
-            f"more than MAX_SAMPLES = {MAX_SAMPLES:,}",
-        )
-    n = round(ratio)
-    if abs(n * run.dt - run.t_end) > 1e-9 * run.t_end:
-        raise ctx.error(("run", "t_end"), f"t_end = {run.t_end} s is not a whole multiple of dt = {run.dt} s")
+    try:
+        grid_intervals(run.t_end, run.dt)
+    except TimeGridError as exc:
+        raise ctx.error(("run", exc.key), str(exc)) from None
 
 
 def _check_initial(ctx: _Context, initial: _Initial, params: ArmParams) -> None:
