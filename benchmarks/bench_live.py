@@ -28,6 +28,7 @@ import contextlib
 import ctypes
 import datetime
 import gc
+import itertools
 import math
 import multiprocessing
 import os
@@ -302,7 +303,7 @@ def measure_download(engine, build) -> dict:
         "rtf": (s1.t - s0.t) / (w1 - w0),
         "lag": lag,
         "resyncs": s1.resyncs - s0.resyncs,
-        "gap": max(b - a for a, b in zip(stamps, stamps[1:])),
+        "gap": max(b - a for a, b in itertools.pairwise(stamps)),
     }
     release_memory()
     return result

@@ -267,7 +267,7 @@ class SimEngine:
     def recent(self, seconds: float) -> np.ndarray:
         """Recorded rows (layout in `recorder`) of the last ``seconds`` of simulated time."""
         with self._lock:
-            n = int(math.ceil(seconds / (RECORD_EVERY * PHYSICS_DT))) + 1
+            n = math.ceil(seconds / (RECORD_EVERY * PHYSICS_DT)) + 1
             return self._recorder.latest(n)
 
     def _info(self) -> dict:

@@ -9,6 +9,7 @@ The Numba integrators evaluate the schedule from `Schedule.table` with
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -140,7 +141,7 @@ class Schedule:
                 if not isinstance(seg, Segment):
                     raise ValueError(f"{CHANNEL_NAMES[i]}: segments must be Segment, got {seg!r}")
             ordered = sorted(enumerate(segments), key=lambda item: item[1].start)
-            for (ia, a), (ib, b) in zip(ordered, ordered[1:]):
+            for (ia, a), (ib, b) in itertools.pairwise(ordered):
                 if b.start < a.end:
                     raise OverlapError(
                         i,

@@ -8,6 +8,7 @@ a ValueError naming t_end, dt and the limit, before allocating anything.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from typing import Literal
@@ -146,7 +147,7 @@ def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_
     edges = np.unique(np.concatenate([t_grid[:1], inner, t_grid[-1:]]))
     y = y0.copy()
     written = 0
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in itertools.pairwise(edges):
 
         def fun(t, y, b=b):
             if not ki.state_rate(

@@ -550,7 +550,7 @@ def test_no_metadata_removes_the_old_sidecar_before_the_new_csv_is_renamed(traj,
     path = tmp_path / "out.csv"
     write_trajectory(oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3), path)
     old_csv = path.read_bytes()
-    proxy, calls = _os_failing_replace(1)  # stop at the CSV's rename
+    proxy, _calls = _os_failing_replace(1)  # stop at the CSV's rename
     monkeypatch.setattr(tcsv, "os", proxy)
     with pytest.raises(KeyboardInterrupt):
         write_trajectory(traj, path, metadata=False)

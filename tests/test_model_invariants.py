@@ -407,7 +407,7 @@ def test_continuum_limit_of_rigid_chain(case, distribution, errlog):
 
 def straight_arm_entries(d, m, r):
     """Entries of M for the straight arm (all k_i = 0), derived by hand (see the test docstring)."""
-    d1, d2, d3 = d
+    _d1, d2, d3 = d
     m1, m2, m3 = m
     r2 = r * r
     return {

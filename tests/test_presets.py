@@ -323,7 +323,7 @@ def test_invalid_toml(tmp_path):
 
 
 def test_unknown_name_and_missing_file(tmp_path):
-    with pytest.raises(PresetError, match="unknown preset 'no_such_preset'.*octarm_interactive"):
+    with pytest.raises(PresetError, match=r"unknown preset 'no_such_preset'.*octarm_interactive"):
         load_preset("no_such_preset")
     missing = tmp_path / "missing.toml"
     with pytest.raises(PresetError, match=re.escape(f"{missing}: no such preset file")):

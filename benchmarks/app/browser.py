@@ -9,6 +9,7 @@ and the times of key events and of GUI messages passed to the worker.
 from __future__ import annotations
 
 import importlib.metadata
+import itertools
 import re
 import shutil
 import time
@@ -129,4 +130,4 @@ def page_rates(c: dict) -> dict:
 
 def gaps(times_ms) -> list[float]:
     """Seconds between consecutive page times [ms]."""
-    return [(b - a) / 1e3 for a, b in zip(times_ms, times_ms[1:])]
+    return [(b - a) / 1e3 for a, b in itertools.pairwise(times_ms)]

@@ -19,6 +19,7 @@ are measured here, in the server's process.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import random
@@ -75,7 +76,7 @@ class Record:
             "count": len(rows),
             "changed": sum(1 for p in rows if p[2]),
             "durations": [p[1] for p in rows],
-            "intervals": [b - a for a, b in zip(starts, starts[1:])],
+            "intervals": [b - a for a, b in itertools.pairwise(starts)],
             "plot_count": len(plot_rows),
             "plot_durations": [p[1] for p in plot_rows],
         }

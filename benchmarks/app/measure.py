@@ -7,6 +7,7 @@ browser; the small-viewport diagnostic; end-to-end key presses on a slider.
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 import shutil
@@ -144,7 +145,7 @@ def measure_window(server: Server, meter: CpuMeter, page: Browser | None, second
         "rtf": sim / wall,
         "per_second": [
             (b["t"] - a["t"]) / (b["mono"] - a["mono"])
-            for a, b in zip(samples, samples[1:])
+            for a, b in itertools.pairwise(samples)
             if b["mono"] - a["mono"] >= 0.5
         ],
         "resyncs": s1["resyncs"] - s0["resyncs"],

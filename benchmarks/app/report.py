@@ -31,7 +31,7 @@ def quantile(values, q: float) -> float:
     if not xs:
         return math.nan
     pos = q * (len(xs) - 1)
-    lo = int(math.floor(pos))
+    lo = math.floor(pos)
     hi = min(lo + 1, len(xs) - 1)
     return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
 
