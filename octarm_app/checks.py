@@ -68,12 +68,13 @@ def diagnostics_at(q, qd, params: ArmParams) -> Diagnostics | None:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")
             kinetic, potential = energy(q, qd, params)
+            x, z, heading = tip_pose(q)
             diag = Diagnostics(
                 det_mass_matrix=float(np.linalg.det(mass_matrix(q, params))),
                 skew_residual=skew_residual(q, qd, params),
                 kinetic_energy=float(kinetic),
                 potential_energy=float(potential),
-                tip=tuple(float(x) for x in tip_pose(q)),
+                tip=(float(x), float(z), float(heading)),
             )
     except ValueError:
         return None

@@ -416,7 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with guard:
             return command(args)
     except UsageError as exc:
-        _error(exc)
+        _error(str(exc))
         return EXIT_USAGE
     except KeyboardInterrupt as exc:
         how = "terminated" if isinstance(exc, Terminated) else "interrupted"

@@ -32,6 +32,7 @@ import queue
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -66,8 +67,7 @@ from .recorder import Recorder
 from .schedule import Schedule
 from .trajectory import Trajectory, describe_status
 
-__all__ = [  # the command classes are re-exported: `engine.SetTau(...)` reads well at call sites
-    *commands.__all__,
+__all__ = [
     "STEP_SECONDS",
     "Diagnostics",
     "SimEngine",
@@ -75,6 +75,7 @@ __all__ = [  # the command classes are re-exported: `engine.SetTau(...)` reads w
     "input_source_for",
     "warm_up",
 ]
+__all__ += commands.__all__  # the command classes, re-exported: `engine.SetTau(...)` reads well
 
 log = logging.getLogger(__name__)
 
@@ -297,7 +298,7 @@ class SimEngine:
             params = self._params_at(rows[0, SAMPLE_T]) if rows.shape[0] else self._params
             return self._recorder.to_trajectory(params, self._info(), rows)
 
-    def export(self) -> tuple[Export, object]:
+    def export(self) -> tuple[Export, Iterator[np.ndarray]]:
         """The recording as an `Export` and an iterator of row chunks, for downloads.
 
         Only the bounds and the metadata are taken under the lock here; the

@@ -21,6 +21,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from .kernels.layout import CHANNEL_UNITS
 
 __all__ = [
@@ -167,7 +169,9 @@ def _nice_step(span: float) -> float:
     return 10.0 ** (exp + 1)
 
 
-def tau_inputs(tau_range: Sequence[float], tau0: Sequence[float]) -> tuple[NumberInput, ...]:
+def tau_inputs(
+    tau_range: Sequence[float] | np.ndarray, tau0: Sequence[float] | np.ndarray
+) -> tuple[NumberInput, ...]:
     """The six torque sliders of a preset: symmetric ranges covering ``tau_range`` and ``tau0``.
 
     Each half-range is rounded up to a whole number of round steps, so the

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from functools import cached_property
 from typing import Annotated, Literal, get_args
 
 import numpy as np
@@ -97,13 +98,13 @@ class ArmParams:
     ) = None
     stiffness: Annotated[
         Vec6NonNegative, Meta(description="6 numbers >= 0 [N/m, N/m, N/m, N m^3, N m^3, N m^3]")
-    ] = (0.0,) * 6
+    ] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     rest_pose: Annotated[
         Vec6, Meta(description="6 numbers [m, m, m (each > params.min_length), 1/m, 1/m, 1/m]")
     ] = DEFAULT_REST_POSE
     damping: Annotated[
         Vec6NonNegative, Meta(description="6 numbers >= 0 [N s/m, N s/m, N s/m, N m^3 s, N m^3 s, N m^3 s]")
-    ] = (0.0,) * 6
+    ] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     gravity: Annotated[Vec2, Meta(description="2 numbers (g_x, g_z) [m/s^2]")] = (0.0, 0.0)
     min_length: Annotated[float, Meta(gt=0, description="smallest section length, a number > 0 [m]")] = (
         MIN_SECTION_LENGTH
@@ -165,15 +166,14 @@ class ArmParams:
         set_(self, "damping", damping)
         set_(self, "rest_pose", rest_pose)
         set_(self, "gravity", gravity)
-        # The kernels' vector: an attribute, not a field (a decoder fills fields only).
-        set_(self, "_vector", self._pack())
 
     @property
     def masses(self) -> tuple[float, float, float] | None:
         """Fixed section masses [kg] for "per_section", None for "uniform" (they follow q)."""
         if self.mass_distribution == "uniform":
             return None
-        return self.section_masses or (self.mass / 3.0,) * 3
+        third = self.mass / 3.0
+        return self.section_masses or (third, third, third)
 
     def section_mass_values(self, q: Sequence[float]) -> np.ndarray:
         """Masses m_1..m_3 [kg] of the sections at configuration q."""
@@ -196,6 +196,12 @@ class ArmParams:
         v[layout.P_MIN_LENGTH] = self.min_length
         v.setflags(write=False)
         return v
+
+    @cached_property
+    def _vector(self) -> np.ndarray:
+        # An attribute, not a field: a decoder fills fields only. Frozen dataclasses
+        # allow cached_property, which writes the instance's __dict__ directly.
+        return self._pack()
 
     def to_vector(self) -> np.ndarray:
         """The flat float64 vector the kernels take (layout in `kernels.layout`)."""

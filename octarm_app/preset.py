@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernels.layout import Method
 from .params import ArmParams
 from .schedule import Schedule
 
@@ -26,7 +27,7 @@ class Preset:
     qd0: np.ndarray
     t_end: float
     dt: float
-    method: str
+    method: Method
     schedule: Schedule
     tau_range: tuple[float, ...]
     source: str

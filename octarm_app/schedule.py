@@ -157,14 +157,14 @@ class Schedule:
         object.__setattr__(self, "_table", table)
 
     @classmethod
-    def constant(cls, tau: Sequence[float]) -> Schedule:
+    def constant(cls, tau: Sequence[float] | np.ndarray) -> Schedule:
         """The same input on every channel for all time."""
-        tau = np.asarray(tau, dtype=float)
-        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
+        values = np.asarray(tau, dtype=float)
+        if values.shape != (6,) or not np.all(np.isfinite(values)):
             raise ValueError(
-                f"tau must be 6 finite numbers [N, N, N, N m^2, N m^2, N m^2], got {tau.tolist()}"
+                f"tau must be 6 finite numbers [N, N, N, N m^2, N m^2, N m^2], got {values.tolist()}"
             )
-        return cls(tuple((Segment("constant", float(v)),) if v != 0.0 else () for v in tau))
+        return cls(tuple((Segment("constant", float(v)),) if v != 0.0 else () for v in values))
 
     @property
     def table(self) -> np.ndarray:

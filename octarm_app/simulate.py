@@ -11,20 +11,18 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable
-from typing import Literal
 
 import numpy as np
 
 from .kernels import integrators as ki
 from .kernels import layout
-from .kernels.layout import METHODS
+from .kernels.layout import METHODS, Method
 from .model import check_configuration, vector6
 from .params import ArmParams
 from .preset import Preset
 from .schedule import Schedule
 from .trajectory import SimulationError, Trajectory, describe_status
 
-Method = Literal["rk4", "adaptive", "scipy"]
 TauInput = Schedule | Callable[[float, np.ndarray, np.ndarray], np.ndarray] | np.ndarray | list | tuple | None
 
 DEFAULT_RTOL = 1e-8
@@ -120,6 +118,19 @@ class _NotPositiveDefiniteError(Exception):
     pass
 
 
+class _LengthEvent:
+    """solve_ivp's terminal event of section i reaching min_length while it shortens."""
+
+    terminal = True
+    direction = -1
+
+    def __init__(self, i: int, min_length: float):
+        self.i, self.min_length = i, min_length
+
+    def __call__(self, t: float, y: np.ndarray) -> float:
+        return y[self.i] - self.min_length
+
+
 def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_tau, stats):
     """Reference path: scipy's DOP853 over the same right-hand side, restarted at breaks.
 
@@ -134,15 +145,7 @@ def _run_scipy(y0, t_grid, schedule_table, breaks, pvec, rtol, atol, out_y, out_
     scratch = (np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6))
     min_length = pvec[layout.P_MIN_LENGTH]
 
-    def length_event(i):
-        def event(t, y):
-            return y[i] - min_length
-
-        event.terminal = True
-        event.direction = -1
-        return event
-
-    events = [length_event(i) for i in range(3)]
+    events = [_LengthEvent(i, min_length) for i in range(3)]
     inner = breaks[(breaks > t_grid[0]) & (breaks < t_grid[-1])]
     edges = np.unique(np.concatenate([t_grid[:1], inner, t_grid[-1:]]))
     y = y0.copy()

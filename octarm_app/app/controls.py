@@ -22,6 +22,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import viser
 from viser import _messages
@@ -53,7 +54,7 @@ MAX_TRACKED_COMMANDS = 4096  # command sequence numbers remembered to route noti
 class Binding:
     """A widget and the engine value it shows."""
 
-    handle: object
+    handle: Any  # a viser GUI input handle
     read: Callable[[eng.Snapshot], object]
     pending_seq: int = 0  # last command posted from this widget
     edited_at: float = -math.inf  # [s, monotonic] last edit by a browser
@@ -112,7 +113,7 @@ class ControlPanel:
             self._bind(
                 self.input_source,
                 lambda s: INPUT_SOURCE_LABELS[s.input_source],
-                lambda v: eng.SetInputSource(by_label.get(v, v)),
+                lambda v: eng.SetInputSource(by_label.get(v, v) if isinstance(v, str) else repr(v)),
             )
         with gui.add_folder("Inputs"):
             self.tau = [
@@ -153,14 +154,14 @@ class ControlPanel:
         handle.on_update(self._guarded(lambda event: self._on_edit(binding, event, build)))
         return binding
 
-    def _slider(self, spec: NumberInput, read, build) -> object:
+    def _slider(self, spec: NumberInput, read, build) -> Any:
         handle = self._server.gui.add_slider(
             spec.label, min=spec.min, max=spec.max, step=spec.step, initial_value=spec.default
         )
         self._bind(handle, read, build)
         return handle
 
-    def _vector(self, vec) -> object:
+    def _vector(self, vec) -> Any:
         n = len(vec.entries)
         add = self._server.gui.add_vector3 if n == 3 else self._server.gui.add_vector2
         handle = add(

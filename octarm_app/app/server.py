@@ -18,6 +18,7 @@ import signal
 import sys
 import threading
 import time
+from typing import Literal
 
 import numpy as np
 import viser
@@ -75,7 +76,7 @@ class ArmApp:
             self.plots = {
                 name: gui.add_uplot(
                     data=(empty,) * 4,
-                    series=({"label": "t [s]"},)
+                    series=({"label": "t [s]"},)  # pyright: ignore[reportArgumentType]  (viser's TypedDict)
                     + tuple({"label": lab, "stroke": col, "width": 2} for lab, col in zip(labels, colors)),
                     scales={"x": {"time": False}},
                     title=title,
@@ -98,7 +99,7 @@ class ArmApp:
         if snap.failure:
             client.add_notification("Simulation stopped", snap.failure, color="red")
 
-    def _broadcast(self, title: str, body: str, color: str) -> None:
+    def _broadcast(self, title: str, body: str, color: Literal["red", "yellow"]) -> None:
         for client in self.server.get_clients().values():
             client.add_notification(
                 title, body, color=color, auto_close_seconds=None if color == "red" else 8.0

@@ -48,14 +48,14 @@ import os
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import msgspec
 import msgspec.inspect as mi
 import numpy as np
 from msgspec import Meta
 
-from ..kernels.layout import CHANNEL_NAMES, METHODS
+from ..kernels.layout import CHANNEL_NAMES, METHODS, Method
 from ..model import mass_matrix
 from ..params import ArmParams, FieldError, Vec6, Vec6Positive
 from ..preset import Preset
@@ -97,14 +97,14 @@ class PresetError(ValueError):
 # [params] is an ArmParams and each segment table a Segment; the rest are the file's own tables.
 
 
-class _Table(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+class _Table(msgspec.Struct, forbid_unknown_fields=True, frozen=True):  # subclasses inherit frozen
     pass
 
 
-_AT_REST = (0.0,) * 6
+_AT_REST = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-class _Initial(_Table):
+class _Initial(_Table, frozen=True):
     q0: Annotated[
         Vec6, Meta(description="6 numbers [d1, d2, d3 in m, each > params.min_length; k1, k2, k3 in 1/m]")
     ]
@@ -116,10 +116,10 @@ _T_END = (
 )
 
 
-class _Run(_Table):
+class _Run(_Table, frozen=True):
     t_end: Annotated[float, Meta(gt=0, description=_T_END)]
     dt: Annotated[float, Meta(gt=0, description="a number > 0 [s], at most run.t_end")]
-    method: Annotated[Literal[METHODS], Meta(description="the integrator")] = "rk4"
+    method: Annotated[Method, Meta(description="the integrator")] = "rk4"
 
 
 _InChannel = Annotated[
@@ -129,16 +129,25 @@ _Channel = Annotated[
     tuple[_InChannel, ...],
     Meta(description='an array of segment tables, e.g. [{kind = "step", value = 1e-4, end = 5.0}]'),
 ]
-_Inputs = msgspec.defstruct(
-    "_Inputs", [(name, _Channel, ()) for name in CHANNEL_NAMES], bases=(_Table,), module=__name__
-)
 
 
-class _Sliders(_Table):
+class _Inputs(_Table, frozen=True):
+    tau1: _Channel = ()
+    tau2: _Channel = ()
+    tau3: _Channel = ()
+    tau4: _Channel = ()
+    tau5: _Channel = ()
+    tau6: _Channel = ()
+
+
+assert _Inputs.__struct_fields__ == CHANNEL_NAMES, "one [inputs] key per input channel"
+
+
+class _Sliders(_Table, frozen=True):
     tau_range: Annotated[Vec6Positive, Meta(description="6 numbers > 0 [N, N, N, N m^2, N m^2, N m^2]")]
 
 
-class _Document(_Table):
+class _Document(_Table, frozen=True):
     description: Annotated[str, Meta(description="a one-line string")]
     initial: Annotated[_Initial, Meta(description="the initial state")]
     run: Annotated[_Run, Meta(description="the run's duration, time step and integrator")]
@@ -202,7 +211,7 @@ def _alternatives(values: tuple) -> str:
 def _allowed(path: KeyPath) -> str:
     """What the key at ``path`` allows: its description, with a Literal's values or a table's keys;
     else the nearest description above it (an array's for its entries)."""
-    chain = [_SCHEMA]
+    chain: list[mi.Type | None] = [_SCHEMA]
     for key in path:
         chain.append(_child(chain[-1], key))
     tp, description, _ = _unwrap(chain[-1])

@@ -31,7 +31,7 @@ import tempfile
 import zlib
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,9 +39,11 @@ import numpy as np
 # package (and its __version__) is complete before this line runs.
 from .._version import __version__
 from ..kernels.layout import SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
+from ..params import ArmParams
 
 if TYPE_CHECKING:
-    from ..params import ArmParams
+    from _typeshed import SupportsWrite
+
     from ..trajectory import Trajectory
 
 FORMAT_VERSION = 1
@@ -101,7 +103,7 @@ class CsvDigest:
         return self._sha.hexdigest()
 
 
-def write_csv_stream(chunks: Iterable[np.ndarray], out: BinaryIO) -> tuple[int, str]:
+def write_csv_stream(chunks: Iterable[np.ndarray], out: SupportsWrite[bytes]) -> tuple[int, str]:
     """Write the header and every chunk's rows to the binary file ``out``.
 
     ``out`` may be any writable binary file (e.g. a `gzip.GzipFile` or a
@@ -169,7 +171,7 @@ def run_metadata(
         "format_version": FORMAT_VERSION,
         "package_version": __version__,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "params": params.to_dict() if hasattr(params, "to_dict") else dict(params),
+        "params": params.to_dict() if isinstance(params, ArmParams) else dict(params),
         "q0": None if q0 is None else np.asarray(q0, dtype=float).tolist(),
         "qd0": None if qd0 is None else np.asarray(qd0, dtype=float).tolist(),
         "integrator": {k: v for k, v in info.items() if k != "schedule"},
@@ -315,7 +317,7 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
     """Columns of a trajectory CSV by name (float64 arrays)."""
     data = np.genfromtxt(path, delimiter=",", names=True)
     data = np.atleast_1d(data)
-    return {name: np.asarray(data[name], dtype=float) for name in data.dtype.names}
+    return {name: np.asarray(data[name], dtype=float) for name in data.dtype.names or ()}
 
 
 def csv_file_digest(csv_path: str | Path) -> CsvDigest:

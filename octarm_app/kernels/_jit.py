@@ -41,8 +41,8 @@ bits: compare a run's arrays byte for byte before and after.
 
 from numba import njit
 
-OPTIONS = {"cache": True, "nogil": True}
 FASTMATH = frozenset({"contract", "reassoc"})
 
-kernel = njit(**OPTIONS)
-fastmath_kernel = njit(**OPTIONS, fastmath=set(FASTMATH))
+# The options are spelled out in both calls: numba's type annotations of njit match keywords only.
+kernel = njit(cache=True, nogil=True)
+fastmath_kernel = njit(cache=True, nogil=True, fastmath=set(FASTMATH))

@@ -11,6 +11,8 @@
 - The integrator status codes and the names of the integration methods.
 """
 
+from typing import Literal, get_args
+
 import numpy as np
 
 N_SECTIONS = 3
@@ -42,7 +44,8 @@ STATUS_STEP_BUDGET = 5  # the adaptive integrator used its step budget (max_step
 
 
 # Integration methods of `octarm_app.simulate` (and of preset files' run.method).
-METHODS = ("rk4", "adaptive", "scipy")
+Method = Literal["rk4", "adaptive", "scipy"]
+METHODS: tuple[str, ...] = get_args(Method)
 
 # Input schedule table (`octarm_app.schedule.Schedule.table`): one row per segment.
 COL_CHANNEL, COL_KIND, COL_START, COL_END = 0, 1, 2, 3
