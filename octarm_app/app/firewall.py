@@ -42,20 +42,26 @@ def _number_ok(x: object, lo: float | None, hi: float | None) -> bool:
 
 
 def value_fits(state, value: object) -> bool:
-    """Whether ``value`` is one the widget (viser's handle state) can take, by its server-side props."""
+    """Whether ``value`` is one the widget can take, by its server-side props.
+
+    ``state`` is viser's handle state: the current value is ``state.value``,
+    the declared ``min``, ``max`` and ``options`` are in ``state.props``.
+    """
     current = state.value
-    options = getattr(state, "options", None)
+    props = state.props
+    options = getattr(props, "options", None)
     if isinstance(current, bool):
         return isinstance(value, bool)
     if isinstance(current, str):
         return isinstance(value, str) and (options is None or value in options)
+    lo, hi = getattr(props, "min", None), getattr(props, "max", None)
     if isinstance(current, (int, float)):
-        return _number_ok(value, getattr(state, "min", None), getattr(state, "max", None))
+        return _number_ok(value, lo, hi)
     if isinstance(current, tuple):
         if not isinstance(value, (list, tuple)) or len(value) != len(current):
             return False
-        lo = getattr(state, "min", None) or (None,) * len(current)
-        hi = getattr(state, "max", None) or (None,) * len(current)
+        lo = lo or (None,) * len(current)
+        hi = hi or (None,) * len(current)
         return all(_number_ok(v, a, b) for v, a, b in zip(value, lo, hi))
     return False
 
