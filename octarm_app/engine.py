@@ -612,6 +612,7 @@ def warm_up(progress=None) -> None:
     engine._apply(Step(2 * PHYSICS_DT))
     engine._apply(SetInputSource("schedule"))
     engine._apply(Step(2 * PHYSICS_DT))
+    engine._update_diagnostics(force=True)  # with q' != 0: the skew check's complex-step kernels too
     say(0.8, "drawing")
     q = engine.snapshot().q
     backbone(q, 8)

@@ -371,3 +371,44 @@ def test_pacer_follows_wall_time_and_resynchronises_after_a_stall():
     for wall, sim in ((10.0, 0.0), (10.5, 1.0), (11.0, 2.0)):
         pacer.record(wall, sim)
     assert pacer.realtime_factor() == pytest.approx(2.0)
+
+
+def test_warm_up_compiles_everything_the_live_app_calls():
+    """After `warm_up`, running every preset through the engine, its readouts, its drawing and its
+    export compiles nothing more (a fresh interpreter: a compile there would stall the live engine
+    for seconds on a first start)."""
+    import subprocess
+    import sys
+
+    code = """
+import json
+from numba.core.registry import CPUDispatcher
+import octarm_app.kernels.arm as arm, octarm_app.kernels.integrators as ki
+from octarm_app import engine as eng
+from octarm_app.io.presets import list_presets
+from octarm_app.model import backbone, section_samples
+
+def signatures():
+    return {f"{m.__name__}.{n}": len(f.signatures) for m in (arm, ki) for n in dir(m)
+            if isinstance(f := getattr(m, n), CPUDispatcher)}
+
+eng.warm_up()
+before = signatures()
+for preset in list_presets():
+    e = eng.SimEngine(preset)
+    e._apply(eng.Step(0.02))
+    e._apply(eng.SetInputSource("sliders"))
+    e._apply(eng.UpdateParams({"mass": 2.0}))
+    e._apply(eng.UpdateParams({"mass_distribution": "per_section", "section_masses": None}))
+    e._apply(eng.Step(0.02))
+    e._update_diagnostics(force=True)
+    s = e.snapshot()
+    backbone(s.q, 96)
+    section_samples(s.q, 24)
+    list(e.export()[1])
+print(json.dumps({k: [before.get(k, 0), v] for k, v in signatures().items() if before.get(k, 0) != v}))
+"""
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=600, check=True
+    )
+    assert out.stdout.strip().splitlines()[-1] == "{}", f"compiled after warm_up: {out.stdout}"
