@@ -2,11 +2,12 @@
 
 - the paper's step-extension scenario and the dynamics targets (bench_dynamics.py,
   bench_soromox.py);
-- timing (`best_time`, `interleaved_best`) and formatting (`fmt_time`, the
-  markdown `Table`, the plain `text_table`);
+- timing (`best_time`, `interleaved_best`) and formatting (`fmt_time`, `mb`,
+  `ratio`, the markdown `Table`, the plain `text_table`);
 - the machine: CPU model, cores, load average, versions;
-- processes: CPU times, RSS and threads through psutil, the run-queue wait from
-  schedstat, and starting and ending subprocesses.
+- processes: CPU times, RSS and threads through psutil, a thread's own CPU
+  clock, the run-queue wait from schedstat, a periodic `Sampler`, handing freed
+  memory back, and starting and ending subprocesses.
 
 Importing this module puts the repository root on sys.path, so that the scripts
 run from a checkout where octarm_app is not installed; they import it before
@@ -15,12 +16,15 @@ octarm_app.
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import importlib
 import math
 import os
 import platform
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -95,6 +99,14 @@ def fmt_time(seconds: float) -> str:
     if seconds < 1.0:
         return f"{seconds * 1e3:.2f} ms"
     return f"{seconds:.2f} s"
+
+
+def mb(n: float) -> str:
+    return f"{n / 1e6:.1f} MB"
+
+
+def ratio(a: float, b: float) -> str:
+    return f"{a / b:.2f}x" if b > 0 and math.isfinite(a) else "n/a"
 
 
 def interleaved_best(fns: dict, rounds: int, per_round: dict | None = None) -> dict:
@@ -222,6 +234,63 @@ def run_queue_wait(tid: int, pid: int | str = "self") -> float:
         return int(Path(f"/proc/{pid}/task/{tid}/schedstat").read_text().split()[1]) * 1e-9
     except (OSError, IndexError, ValueError):
         return math.nan
+
+
+def named_thread(name: str) -> threading.Thread:
+    """The running thread of this process called ``name`` (LookupError if there is none)."""
+    for thread in threading.enumerate():
+        if thread.name == name and thread.ident is not None:
+            return thread
+    raise LookupError(f"no running thread named {name!r}")
+
+
+def thread_cpu(name: str) -> float:
+    """CPU seconds (user + system) used so far by the running thread called ``name``.
+
+    Read from the thread's own CPU clock, in nanoseconds: psutil's per-thread
+    times are in clock ticks (10 ms), too coarse for the default preset's
+    ~30 ms of engine CPU per simulated second.
+    """
+    return time.clock_gettime(time.pthread_getcpuclockid(named_thread(name).ident))
+
+
+def thread_wait(name: str) -> float:
+    """Seconds the thread called ``name`` has been runnable but waiting for a CPU (nan without schedstat)."""
+    return run_queue_wait(named_thread(name).native_id)
+
+
+def release_memory() -> None:
+    """Collect garbage and hand freed heap back to the OS, so that RSS starts from a clean floor."""
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+class Sampler:
+    """Calls ``fn()`` every ``period`` seconds in a thread; ``samples`` holds (monotonic, value)."""
+
+    def __init__(self, fn, period: float):
+        self.fn, self.period = fn, period
+        self.samples: list[tuple[float, object]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="bench-sampler", daemon=True)
+
+    def _run(self) -> None:
+        while True:
+            self.samples.append((time.monotonic(), self.fn()))
+            if self._stop.wait(self.period):
+                return
+
+    def __enter__(self) -> Sampler:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.samples.append((time.monotonic(), self.fn()))
 
 
 def child_env(**extra: str) -> dict[str, str]:
