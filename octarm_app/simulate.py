@@ -14,6 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .control import Controller, control_vector, new_state
+from .kernels import control as kc
 from .kernels import integrators as ki
 from .kernels import layout
 from .kernels.layout import METHODS, Method
@@ -23,7 +25,15 @@ from .preset import Preset
 from .schedule import Schedule
 from .trajectory import SimulationError, Trajectory, describe_status
 
-TauInput = Schedule | Callable[[float, np.ndarray, np.ndarray], np.ndarray] | np.ndarray | list | tuple | None
+TauInput = (
+    Schedule
+    | Controller
+    | Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+    | np.ndarray
+    | list
+    | tuple
+    | None
+)
 
 DEFAULT_RTOL = 1e-8
 DEFAULT_ATOL = 1e-10
@@ -216,12 +226,16 @@ def simulate(
         each greater than ``params.min_length``, and curvatures [1/m].
     qd0 : array_like, shape (6,), optional
         Initial rates [m/s] and [1/(m s)]; None (default) starts at rest.
-    tau : Schedule, array_like of shape (6,), callable or None, optional
+    tau : Schedule, Controller, array_like of shape (6,), callable or None, optional
         Inputs: forces on the lengths [N] and generalized forces on the
         curvatures [N m^2]. A `Schedule`, a constant 6-vector, None (zero, the
-        default), or a callable ``tau(t, q, qd) -> (6,)`` of the time [s] and
-        the state, sampled at each output time and held over the interval (a
-        digital controller running at 1/dt).
+        default), a `octarm_app.control.Controller` (`JointPD`,
+        `ComputedTorque`, `TipImpedance`: the closed loop runs in Numba, the
+        controller sampled at each output time and its torque held over the
+        interval; "rk4" or "adaptive" only; the trajectory's ``control``
+        holds its target, reference and flags), or a callable
+        ``tau(t, q, qd) -> (6,)`` of the time [s] and the state, sampled and
+        held the same way (a digital controller running at 1/dt).
     t_end : float, optional
         Duration [s], > 0 and a whole multiple of ``dt`` (default 5.0).
     dt : float, optional
@@ -283,12 +297,14 @@ def simulate(
     q0 = check_configuration(q0, params.min_length, "q0")
     qd0 = np.zeros(6) if qd0 is None else vector6("qd0", qd0)
     t_grid = _time_grid(t_end, dt)
-    schedule = _as_schedule(tau)
-    pvec = params.to_vector()
     y0 = np.concatenate([q0, qd0])
     info = {"method": method, "dt": dt, "t_end": float(t_grid[-1])}
     if method != "rk4":
         info.update(rtol=rtol, atol=atol)
+    if isinstance(tau, Controller):
+        return _simulate_controlled(params, tau, y0, t_grid, method, rtol, atol, max_steps, progress, info)
+    schedule = _as_schedule(tau)
+    pvec = params.to_vector()
 
     if isinstance(schedule, Schedule):
         info["schedule"] = schedule.to_dict()
@@ -322,16 +338,72 @@ def simulate(
         params=params,
         info=info,
     )
+    return _finish(traj, status, t_grid, out_y[max(written - 1, 0)])
+
+
+PROGRESS_CHUNK = 500  # samples per chunk when a progress callback is given
+
+
+def _finish(traj: Trajectory, status: int, t_grid: np.ndarray, y_last: np.ndarray) -> Trajectory:
+    """The trajectory with its status; raises SimulationError (holding it) if the run stopped early."""
     if status != layout.STATUS_OK:
-        t_stop = t_grid[min(written, len(t_grid) - 1)]
-        message = describe_status(status, t_stop, out_y[max(written - 1, 0)], params)
+        t_stop = t_grid[min(len(traj), len(t_grid) - 1)]
+        message = describe_status(status, t_stop, y_last, traj.params)
         traj.info["status"] = message
         raise SimulationError(message, traj, status)
     traj.info["status"] = "ok"
     return traj
 
 
-PROGRESS_CHUNK = 500  # samples per chunk when a progress callback is given
+def _simulate_controlled(params, controller, y0, t_grid, method, rtol, atol, max_steps, progress, info):
+    """The closed loop of `simulate` with a `Controller`: `kernels.control.controlled_advance`."""
+    if method not in ("rk4", "adaptive"):
+        raise ValueError(f"a controller runs with method 'rk4' or 'adaptive', got {method!r}")
+    cvec = control_vector(controller, params, y0[:6])
+    cstate = new_state()
+    pvec = params.to_vector()
+    n = t_grid.shape[0]
+    out_y = np.zeros((n, layout.N_STATE))
+    out_tau = np.zeros((n, 6))
+    out_ctrl = np.full((n, layout.N_CONTROL_COLUMNS), np.nan)
+    total = np.zeros(3, dtype=np.int64)
+    stats = np.zeros(3, dtype=np.int64)
+    last = np.empty(layout.N_STATE + 1)
+    step_io = np.array([min(1e-3 * (t_grid[-1] - t_grid[0]), t_grid[1] - t_grid[0])])
+    code = kc.METHOD_RK4 if method == "rk4" else kc.METHOD_DP54
+    chunk = PROGRESS_CHUNK if progress is not None else n - 1
+    out_y[0] = y0
+    written, status = 1, layout.STATUS_OK
+    for a in range(0, n - 1, chunk):
+        b = min(a + chunk, n - 1)
+        h_min = 1e-14 * max(1.0, abs(t_grid[b]))
+        got, status = kc.controlled_advance(
+            code, out_y[a].copy(), t_grid[a : b + 1], pvec, cvec, cstate, rtol, atol, step_io, h_min,
+            max_steps - total[0] - total[1], out_y[a:], out_tau[a:], out_ctrl[a:], stats, last,
+        )  # fmt: skip
+        total += stats
+        written = a + got
+        if status != layout.STATUS_OK:
+            break
+        if progress is not None:
+            progress(float(t_grid[b]), float(t_grid[-1]))
+    info.update(
+        controller=controller.to_dict(),
+        tau_limit=[x if math.isfinite(x) else None for x in cvec[layout.C_TAU_LIMIT :][:6].tolist()],
+        steps=int(total[0]),
+        rejected_steps=int(total[1]),
+        rhs_evaluations=int(total[2]),
+    )
+    traj = Trajectory(
+        t=t_grid[:written].copy(),
+        q=np.ascontiguousarray(out_y[:written, :6]),
+        qd=np.ascontiguousarray(out_y[:written, 6:]),
+        tau=out_tau[:written].copy(),
+        params=params,
+        info=info,
+        control=out_ctrl[:written].copy(),
+    )
+    return _finish(traj, status, t_grid, out_y[max(written - 1, 0)])
 
 
 def _run_in_chunks(run_piece, y0, t_grid, chunk, progress):

@@ -79,6 +79,11 @@ class Trajectory:
         potential energy [J], computed when the samples were taken (the
         browser app does this, since its parameters can change during a run).
         None (default): computed from ``params`` on first use.
+    control : numpy.ndarray, shape (n, 11), optional
+        Per sample of a closed-loop run (`octarm_app.control`): the columns
+        `kernels.layout.CONTROL_COLUMNS`: tip target x, z [m], the reference
+        q_r [m, 1/m], the tip's distance to the target [m], and 1.0 where the
+        torque saturated / the target was out of reach. None for open-loop runs.
     """
 
     t: np.ndarray
@@ -88,6 +93,7 @@ class Trajectory:
     params: ArmParams
     info: dict = field(default_factory=dict)
     outputs: np.ndarray | None = field(default=None, repr=False)
+    control: np.ndarray | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return self.t.shape[0]

@@ -78,3 +78,52 @@ N_SAMPLE_COLUMNS = len(SAMPLE_COLUMNS)
 
 def empty_param_vector() -> np.ndarray:
     return np.zeros(P_SIZE)
+
+
+# Controllers (`octarm_app.control`, `kernels.control`): the law, and its flat parameter vector.
+CTRL_NONE, CTRL_JOINT_PD, CTRL_COMPUTED_TORQUE, CTRL_TIP_IMPEDANCE = 0, 1, 2, 3
+TARGET_JOINT, TARGET_POINT, TARGET_CIRCLE = 0, 1, 2  # what the reference follows
+C_KIND = 0  # CTRL_*
+C_TARGET_KIND = 1  # TARGET_*
+C_TARGET = 2  # 2 entries: tip target x, z [m] (a point, or a circle's centre)
+C_RADIUS = 4  # circle radius [m]
+C_PERIOD = 5  # circle period [s] (counter-clockwise in x-z)
+C_PHASE = 6  # circle's angle at t = 0 [rad]
+C_Q_TARGET = 7  # 6 entries: joint-space set point [m, 1/m]
+C_POSTURE = 13  # 6 entries: the posture the redundancy relaxes to [m, 1/m]
+C_SCALE = 19  # 6 entries: q = scale * x, x dimensionless (the reference's metric) [m, 1/m]
+C_M_POSTURE = 25  # 36 entries, row-major: M at the posture; joint PD: Kp = omega^2 M, Kd = 2 zeta omega M
+C_OMEGA = 61  # closed-loop bandwidth [rad/s]
+C_ZETA = 62  # damping ratio
+C_TAU_LIMIT = 63  # 6 entries: |tau_i| <= limit_i [N, N m^2]
+C_LENGTH_MIN = 69  # the reference keeps lengths in [min, max] [m]
+C_LENGTH_MAX = 70
+C_CURVATURE_MAX = 71  # and |k_i| <= max [1/m]
+C_REF_OMEGA = 72  # bandwidth of the reference's tip following the target [rad/s]
+C_NULL_OMEGA = 73  # bandwidth of the reference's redundancy relaxing to the posture [rad/s]
+C_REF_ACCEL = 74  # largest acceleration the reference's tip is asked for [m/s^2]
+C_DLS = 75  # damping of the least-squares inverse [m]
+C_REACH_TOL = 76  # target farther than this from the tip, and no progress: out of reach [m]
+C_ANTIWINDUP = 77  # time constant with which a saturated loop pulls the reference onto the arm [s]
+C_SIZE = 78
+# Controller state, carried from one control step to the next (zero-order hold at each sample).
+S_READY = 0  # 0 until the first step initialises the reference
+S_T = 1  # time of the last step [s]
+S_QR = 2  # 6 entries: reference q_r
+S_QRD = 8  # 6 entries: q_r'
+S_QRDD = 14  # 6 entries: q_r''
+S_T_SAT = 20  # time of the last anti-windup update [s]
+S_SIZE = 21
+# Per control step: what a controlled run records beside the sample (`CONTROL_COLUMNS`).
+CONTROL_COLUMNS = (
+    ("target_x", "target_z")
+    + tuple(f"ref_{s}" for s in STATE_NAMES)
+    + ("tip_error", "saturated", "out_of_reach")
+)
+CONTROL_UNITS = ("m", "m") + STATE_UNITS + ("m", "1", "1")
+N_CONTROL_COLUMNS = len(CONTROL_COLUMNS)
+K_TARGET = slice(0, 2)
+K_REF = slice(2, 8)
+K_TIP_ERROR = 8
+K_SATURATED = 9
+K_OUT_OF_REACH = 10
