@@ -95,7 +95,9 @@ class TrajectoryChecks:
     energy_balance_error: max over time of |E(t) - E(0) - W(t)| / max(E scale),
         where E = K + U and W is the work of tau minus the damping loss,
         integrated from the samples by the trapezoidal rule (so it includes a
-        discretisation error ~dt^2).
+        discretisation error ~dt^2); for a run whose inputs were sampled and
+        held (``info["input_hold"] == "zero-order"``: a controller), each
+        interval's work uses the tau held over it.
     min_section_length: smallest d_i over all samples [m].
     samples_checked: how many samples the matrix checks used.
     """
@@ -120,8 +122,15 @@ def energy_balance_error(traj: Trajectory) -> float:
     """Relative energy-balance error along a trajectory (see `TrajectoryChecks`)."""
     total = traj.kinetic_energy + traj.potential_energy
     damping = np.asarray(traj.params.damping)
-    power = np.einsum("ij,ij->i", traj.tau - damping * traj.qd, traj.qd)
-    work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(traj.t))])
+    if traj.info.get("input_hold") == "zero-order":
+        # Each sample's tau acts over the interval that starts there (a sampled controller).
+        held = np.einsum("ij,ij->i", traj.tau[:-1], traj.qd[1:] + traj.qd[:-1])
+        lost = np.einsum("ij,ij->i", damping * traj.qd, traj.qd)
+        steps = 0.5 * (held - lost[1:] - lost[:-1]) * np.diff(traj.t)
+    else:
+        power = np.einsum("ij,ij->i", traj.tau - damping * traj.qd, traj.qd)
+        steps = 0.5 * (power[1:] + power[:-1]) * np.diff(traj.t)
+    work = np.concatenate([[0.0], np.cumsum(steps)])
     scale = max(
         float(np.max(np.abs(traj.kinetic_energy))),
         float(np.max(np.abs(total - total[0]))),

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .control import Controller
 from .kernels.layout import Method
 from .params import ArmParams
 from .schedule import Schedule
@@ -18,6 +19,8 @@ class Preset:
     tau_range: six slider half-ranges, slider i going from -tau_range[i] to
     +tau_range[i] [N for tau1-3, N m^2 for tau4-6].
     source: the file's path, or "builtin:NAME" for a shipped preset.
+    controller: the closed loop that drives the arm instead of the schedule
+    (None: open loop), its torque limits the sliders' ranges unless it sets its own.
     """
 
     name: str
@@ -31,3 +34,4 @@ class Preset:
     schedule: Schedule
     tau_range: tuple[float, ...]
     source: str
+    controller: Controller | None = None

@@ -317,6 +317,7 @@ def simulate(
         chunk = PROGRESS_CHUNK if progress is not None else len(t_grid) - 1
     else:
         info["schedule"] = {"callable": getattr(schedule, "__qualname__", repr(schedule))}
+        info["input_hold"] = "zero-order"
         no_breaks = np.empty(0)
 
         def run_piece(y, grid):  # the callable's value held over one output interval
@@ -388,6 +389,7 @@ def _simulate_controlled(params, controller, y0, t_grid, method, rtol, atol, max
         if progress is not None:
             progress(float(t_grid[b]), float(t_grid[-1]))
     info.update(
+        input_hold="zero-order",
         controller=controller.to_dict(),
         tau_limit=[x if math.isfinite(x) else None for x in cvec[layout.C_TAU_LIMIT :][:6].tolist()],
         steps=int(total[0]),
@@ -444,6 +446,8 @@ def simulate_preset(
     **kw
         ``rtol``, ``atol``, ``max_steps`` and ``progress``, passed to `simulate`.
 
+    A preset with a ``[controller]`` runs its closed loop (`preset_inputs`).
+
     Returns
     -------
     Trajectory
@@ -458,9 +462,20 @@ def simulate_preset(
         preset.params,
         preset.q0,
         preset.qd0,
-        tau=preset.schedule,
+        tau=preset_inputs(preset),
         t_end=preset.t_end if t_end is None else t_end,
         dt=preset.dt if dt is None else dt,
         method=preset.method if method is None else method,
         **kw,
     )
+
+
+def preset_inputs(preset: Preset) -> Schedule | Controller:
+    """What drives a preset's run: its controller (torque limits: the slider ranges unless it sets
+    its own), else its schedule."""
+    controller = preset.controller
+    if controller is None:
+        return preset.schedule
+    if controller.tau_limit is None:
+        controller = controller.replace(tau_limit=preset.tau_range)
+    return controller

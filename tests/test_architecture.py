@@ -25,6 +25,7 @@ LAYERS = (
             "octarm_app.schedule",
             "octarm_app.inputs",
             "octarm_app.trajectory",
+            "octarm_app.control",
             "octarm_app.preset",
         ),
     ),

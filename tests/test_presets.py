@@ -32,6 +32,8 @@ SHIPPED = {
     "octarm_interactive",
     "vertical_gravity",
     "straight_start",
+    "control_tip_setpoint",
+    "control_tip_circle",
 }
 MAX_SKEW = 1e-6
 MAX_ENERGY_ERROR = 1e-3

@@ -8,6 +8,9 @@ A preset file has a top-level ``description`` (one line) and the tables
     [inputs]    tau1 .. tau6: arrays of segment tables, Segment's fields
                 (optional; absent = zero; kind "constant" unless given)
     [sliders]   tau_range: 6 slider half-ranges (optional)
+    [controller] a closed loop instead of the inputs (optional): the fields of
+                `octarm_app.control.Controller`, e.g. kind = "tip_impedance",
+                target = [0.75, 0.25] or path = {kind = "circle", ...}
 
 for example::
 
@@ -55,6 +58,7 @@ import msgspec.inspect as mi
 import numpy as np
 from msgspec import Meta
 
+from ..control import Controller, control_vector
 from ..kernels.layout import CHANNEL_NAMES, METHODS, Method
 from ..model import mass_matrix
 from ..params import ArmParams, FieldError, Vec6, Vec6Positive
@@ -158,6 +162,7 @@ class _Document(_Table, frozen=True):
         msgspec.field(default_factory=_Inputs)
     )
     sliders: Annotated[_Sliders, Meta(description="the browser app's slider half-ranges")] | None = None
+    controller: Annotated[Controller, Meta(description="a closed loop driving the arm")] | None = None
 
 
 _SCHEMA = mi.type_info(_Document)
@@ -390,6 +395,31 @@ def _check_initial(ctx: _Context, initial: _Initial, params: ArmParams) -> None:
             )
 
 
+def _check_controller(ctx: _Context, controller: Controller | None, params: ArmParams, q0) -> None:
+    """What only the arm can tell: a set point or posture with a section not above min_length."""
+    if controller is None:
+        return
+    for key in ("q_target", "posture"):
+        value = getattr(controller, key)
+        if value is None:
+            continue
+        for i, d in enumerate(value[:3]):
+            if d <= params.min_length:
+                raise ctx.error(
+                    ("controller", key, i),
+                    f"section length d{i + 1} = {d} m must be > params.min_length = {params.min_length} m",
+                )
+    if controller.length_range is not None and controller.length_range[0] <= params.min_length:
+        raise ctx.error(
+            ("controller", "length_range", 0),
+            f"{controller.length_range[0]} m must be > params.min_length = {params.min_length} m",
+        )
+    try:
+        control_vector(controller, params, q0)
+    except (ValueError, np.linalg.LinAlgError) as exc:  # pragma: no cover - the checks above come first
+        raise ctx.error(("controller",), str(exc)) from None
+
+
 def _check_description(ctx: _Context, text: str) -> str:
     text = text.strip()
     if not text or "\n" in text:
@@ -448,6 +478,7 @@ def parse_preset(text: str, source: str, name: str) -> Preset:
     _check_run(ctx, doc.run)
     _check_initial(ctx, doc.initial, params)
     schedule = _schedule(ctx, doc.inputs)
+    _check_controller(ctx, doc.controller, params, np.array(doc.initial.q0, dtype=float))
     q0 = np.array(doc.initial.q0, dtype=float)
     qd0 = np.array(doc.initial.qd0, dtype=float)
     q0.setflags(write=False)
@@ -468,6 +499,7 @@ def parse_preset(text: str, source: str, name: str) -> Preset:
         schedule=schedule,
         tau_range=tau_range,
         source=source,
+        controller=doc.controller if doc.controller is None else doc.controller.replace(),
     )
 
 

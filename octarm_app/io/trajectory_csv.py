@@ -38,7 +38,7 @@ import numpy as np
 # No import cycle: octarm_app/__init__ never imports this module, so the
 # package (and its __version__) is complete before this line runs.
 from .._version import __version__
-from ..kernels.layout import SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
+from ..kernels.layout import CONTROL_COLUMNS, CONTROL_UNITS, SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
 from ..params import ArmParams
 
 if TYPE_CHECKING:
@@ -49,33 +49,44 @@ if TYPE_CHECKING:
 FORMAT_VERSION = 1
 STATE = STATE_NAMES
 COLUMNS = SAMPLE_COLUMNS  # the recorder's sample columns, in its order
-UNITS = dict(zip(SAMPLE_COLUMNS, SAMPLE_UNITS))
+# A closed-loop run (`octarm_app.control`) appends the controller's columns.
+CONTROLLED_COLUMNS = SAMPLE_COLUMNS + CONTROL_COLUMNS
+UNITS = dict(zip(CONTROLLED_COLUMNS, SAMPLE_UNITS + CONTROL_UNITS))
 
 CHUNK_ROWS = 8192  # rows formatted at a time when streaming (about 4 MB of text)
 _READ_BLOCK = 1 << 20  # [bytes] read at a time when verifying
-_ROW_FORMAT = ",".join(["%.17g"] * len(COLUMNS)) + "\n"
-_HEADER = (",".join(COLUMNS) + "\n").encode("ascii")
+_ROW_FORMATS = {len(c): ",".join(["%.17g"] * len(c)) + "\n" for c in (COLUMNS, CONTROLLED_COLUMNS)}
 
 
 # --------------------------------------------------------------------------- writing
 
 
-def csv_header() -> bytes:
+def columns_for(width: int) -> tuple[str, ...]:
+    """The columns of a table ``width`` numbers wide: `COLUMNS`, or `CONTROLLED_COLUMNS`."""
+    for columns in (COLUMNS, CONTROLLED_COLUMNS):
+        if width == len(columns):
+            return columns
+    raise ValueError(f"a table must have {len(COLUMNS)} or {len(CONTROLLED_COLUMNS)} columns, got {width}")
+
+
+def csv_header(columns: tuple[str, ...] = COLUMNS) -> bytes:
     """The header line (column names joined by commas) with its line end."""
-    return _HEADER
+    return (",".join(columns) + "\n").encode("ascii")
 
 
 def format_rows(table: np.ndarray) -> bytes:
-    """The data rows of a (n, len(COLUMNS)) float64 table, as the CSV holds them."""
+    """The data rows of a (n, len(COLUMNS)) or (n, len(CONTROLLED_COLUMNS)) table, as the CSV holds them."""
     table = np.asarray(table)
-    if table.ndim != 2 or table.shape[1] != len(COLUMNS):
-        raise ValueError(f"table must have shape (n, {len(COLUMNS)}), got {table.shape}")
+    if table.ndim != 2 or table.shape[1] not in _ROW_FORMATS:
+        widths = " or ".join(f"(n, {w})" for w in _ROW_FORMATS)
+        raise ValueError(f"table must have shape {widths}, got {table.shape}")
+    row_format = _ROW_FORMATS[table.shape[1]]
     if table.dtype.kind not in "fiub":
         raise ValueError(f"table must hold real numbers, got dtype {table.dtype}")
     # `tolist` of float64 gives Python floats, which "%.17g" formats exactly as
     # np.savetxt's np.float64 values (other real dtypes: as savetxt, via float()).
     table = table.astype(np.float64, copy=False)
-    return "".join(map(_ROW_FORMAT.__mod__, map(tuple, table.tolist()))).encode("ascii")
+    return "".join(map(row_format.__mod__, map(tuple, table.tolist()))).encode("ascii")
 
 
 class CsvDigest:
@@ -103,8 +114,10 @@ class CsvDigest:
         return self._sha.hexdigest()
 
 
-def write_csv_stream(chunks: Iterable[np.ndarray], out: SupportsWrite[bytes]) -> tuple[int, str]:
-    """Write the header and every chunk's rows to the binary file ``out``.
+def write_csv_stream(
+    chunks: Iterable[np.ndarray], out: SupportsWrite[bytes], columns: tuple[str, ...] = COLUMNS
+) -> tuple[int, str]:
+    """Write the header of ``columns`` and every chunk's rows (that wide) to the binary file ``out``.
 
     ``out`` may be any writable binary file (e.g. a `gzip.GzipFile` or a
     `zipfile.ZipFile.open(name, "w")` entry); it is neither flushed nor closed.
@@ -112,29 +125,39 @@ def write_csv_stream(chunks: Iterable[np.ndarray], out: SupportsWrite[bytes]) ->
     written, header included). Memory is bounded by one chunk.
     """
     digest = CsvDigest()
-    for data in _csv_pieces(chunks):
+    for data in _csv_pieces(chunks, columns):
         out.write(data)
         digest.update(data)
     return digest.rows, digest.hexdigest()
 
 
-def _csv_pieces(chunks: Iterable[np.ndarray]) -> Iterator[bytes]:
-    yield csv_header()
+def _csv_pieces(chunks: Iterable[np.ndarray], columns: tuple[str, ...]) -> Iterator[bytes]:
+    yield csv_header(columns)
     for chunk in chunks:
         if len(chunk):
+            if chunk.shape[1] != len(columns):
+                raise ValueError(f"rows of {chunk.shape[1]} numbers under a header of {len(columns)} columns")
             yield format_rows(chunk)
 
 
+def _arrays(traj: Trajectory) -> tuple[np.ndarray, ...]:
+    out = (traj.t, traj.q, traj.qd, traj.tau, traj.tip, traj.kinetic_energy, traj.potential_energy)
+    return out if traj.control is None else out + (traj.control,)
+
+
+def trajectory_columns(traj: Trajectory) -> tuple[str, ...]:
+    """The CSV columns of a trajectory: `CONTROLLED_COLUMNS` for a closed-loop run, else `COLUMNS`."""
+    return COLUMNS if traj.control is None else CONTROLLED_COLUMNS
+
+
 def trajectory_table(traj: Trajectory) -> np.ndarray:
-    """The CSV's numbers as an (n, len(COLUMNS)) array."""
-    return np.column_stack(
-        [traj.t, traj.q, traj.qd, traj.tau, traj.tip, traj.kinetic_energy, traj.potential_energy]
-    )
+    """The CSV's numbers as an (n, len(trajectory_columns(traj))) array."""
+    return np.column_stack(_arrays(traj))
 
 
 def trajectory_chunks(traj: Trajectory, rows: int = CHUNK_ROWS) -> Iterator[np.ndarray]:
     """The rows of `trajectory_table`, ``rows`` at a time (without building the whole table)."""
-    columns = (traj.t, traj.q, traj.qd, traj.tau, traj.tip, traj.kinetic_energy, traj.potential_energy)
+    columns = _arrays(traj)
     for a in range(0, len(traj), rows):
         yield np.column_stack([c[a : a + rows] for c in columns]).astype(np.float64, copy=False)
 
@@ -142,7 +165,7 @@ def trajectory_chunks(traj: Trajectory, rows: int = CHUNK_ROWS) -> Iterator[np.n
 def csv_bytes(traj: Trajectory) -> bytes:
     """The whole CSV file as bytes (what the browser download sends)."""
     buf = io.BytesIO()
-    write_csv_stream(trajectory_chunks(traj), buf)
+    write_csv_stream(trajectory_chunks(traj), buf, trajectory_columns(traj))
     return buf.getvalue()
 
 
@@ -158,13 +181,15 @@ def run_metadata(
     csv_rows: int,
     csv_sha256: str,
     csv_name: str,
+    columns: tuple[str, ...] = COLUMNS,
 ) -> dict:
     """What the sidecar JSON records: enough to reproduce the run, and what the CSV holds.
 
     params: the run's `ArmParams` (or its ``to_dict()``); q0, qd0: the first
     sample's state (None when there are no rows); info: the `Trajectory.info`
     of the run; csv_rows, csv_sha256, csv_name: what `write_csv_stream`
-    returned and the CSV's file name (without folder).
+    returned and the CSV's file name (without folder); columns: the CSV's
+    columns (`COLUMNS`, or `CONTROLLED_COLUMNS` for a closed-loop run).
     """
     return {
         "format": "octarm_app trajectory",
@@ -177,7 +202,8 @@ def run_metadata(
         "integrator": {k: v for k, v in info.items() if k != "schedule"},
         "schedule": info.get("schedule"),
         "samples": int(csv_rows),
-        "columns": [{"name": c, "unit": UNITS[c]} for c in COLUMNS],
+        "controller": info.get("controller"),
+        "columns": [{"name": c, "unit": UNITS[c]} for c in columns],
         "csv": {"file": str(csv_name), "rows": int(csv_rows), "sha256": str(csv_sha256)},
     }
 
@@ -193,6 +219,7 @@ def trajectory_metadata(traj: Trajectory, *, csv_rows: int, csv_sha256: str, csv
         csv_rows=csv_rows,
         csv_sha256=csv_sha256,
         csv_name=csv_name,
+        columns=trajectory_columns(traj),
     )
 
 
@@ -292,9 +319,9 @@ def write_trajectory(traj: Trajectory, path: str | Path, metadata: bool = True) 
         if _is_gzip_name(path):
             # mtime=0 and no file name in the gzip header: the same rows give the same bytes.
             with gzip.GzipFile(filename="", mode="wb", fileobj=csv_temp.file, mtime=0) as gz:
-                rows, sha = write_csv_stream(trajectory_chunks(traj), gz)
+                rows, sha = write_csv_stream(trajectory_chunks(traj), gz, trajectory_columns(traj))
         else:
-            rows, sha = write_csv_stream(trajectory_chunks(traj), csv_temp.file)
+            rows, sha = write_csv_stream(trajectory_chunks(traj), csv_temp.file, trajectory_columns(traj))
         csv_temp.finish()
         if metadata:
             meta = trajectory_metadata(traj, csv_rows=rows, csv_sha256=sha, csv_name=path.name)
