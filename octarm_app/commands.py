@@ -16,7 +16,18 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from .inputs import INPUT_SOURCE, SPEED, TAU_LIMIT, InvalidCommandError, check_params
+from .inputs import (
+    CONTROL_MODE,
+    CONTROL_OMEGA,
+    CONTROL_ZETA,
+    INPUT_SOURCE,
+    SPEED,
+    TARGET_X,
+    TARGET_Z,
+    TAU_LIMIT,
+    InvalidCommandError,
+    check_params,
+)
 from .preset import Preset
 
 STEP_SECONDS = 0.01  # [s] simulated time advanced by one `Step` command
@@ -29,8 +40,11 @@ __all__ = [
     "Pause",
     "Play",
     "Reset",
+    "SetControlGains",
+    "SetControlMode",
     "SetInputSource",
     "SetSpeed",
+    "SetTarget",
     "SetTau",
     "SetTauVector",
     "Step",
@@ -114,6 +128,40 @@ class SetInputSource:
 
 
 @dataclass(frozen=True)
+class SetControlMode:
+    """Drive the arm by the torque sliders ("manual") or by a controller (`inputs.CONTROL_MODE`)."""
+
+    mode: str
+
+    def __post_init__(self) -> None:
+        CONTROL_MODE.check(self.mode)
+
+
+@dataclass(frozen=True)
+class SetTarget:
+    """Move the controller's tip target to (x, z) [m] (`inputs.TARGET_X`, `inputs.TARGET_Z`)."""
+
+    x: float
+    z: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "x", TARGET_X.check(self.x))
+        object.__setattr__(self, "z", TARGET_Z.check(self.z))
+
+
+@dataclass(frozen=True)
+class SetControlGains:
+    """The controller's bandwidth [rad/s] and damping ratio (`inputs.CONTROL_OMEGA`, `CONTROL_ZETA`)."""
+
+    omega: float
+    zeta: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "omega", CONTROL_OMEGA.check(self.omega))
+        object.__setattr__(self, "zeta", CONTROL_ZETA.check(self.zeta))
+
+
+@dataclass(frozen=True)
 class Play:
     pass
 
@@ -158,6 +206,9 @@ Command = (
     | UpdateParams
     | SetSpeed
     | SetInputSource
+    | SetControlMode
+    | SetTarget
+    | SetControlGains
     | Play
     | Pause
     | Step
@@ -170,6 +221,9 @@ COMMAND_TYPES = (
     UpdateParams,
     SetSpeed,
     SetInputSource,
+    SetControlMode,
+    SetTarget,
+    SetControlGains,
     Play,
     Pause,
     Step,

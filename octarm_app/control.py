@@ -202,6 +202,13 @@ CONTROLLER_CLASSES: dict[str, type[Controller]] = {
 }
 
 
+def make_controller(kind: str, **fields) -> Controller:
+    """A controller of ``kind`` ("joint_pd", "computed_torque", "tip_impedance") with these fields."""
+    if kind not in CONTROLLER_CLASSES:
+        raise FieldError("kind", f"kind must be one of {CONTROLLER_KINDS}, got {kind!r}")
+    return CONTROLLER_CLASSES[kind](**fields)
+
+
 def specific(controller: Controller) -> Controller:
     """The controller as an instance of its kind's class (a `Controller` becomes e.g. `TipImpedance`)."""
     return controller.replace()

@@ -48,22 +48,28 @@ from .commands import (
     Pause,
     Play,
     Reset,
+    SetControlGains,
+    SetControlMode,
     SetInputSource,
     SetSpeed,
+    SetTarget,
     SetTau,
     SetTauVector,
     Step,
     UpdateParams,
 )
-from .inputs import NumberInput, describe, tau_inputs
+from .control import Controller, control_vector, make_controller, new_state
+from .inputs import CONTROL_OMEGA, CONTROL_ZETA, NumberInput, describe, tau_inputs
+from .io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS
 from .kernels import arm, layout
+from .kernels import control as kc
 from .kernels import integrators as ki
-from .kernels.layout import N_SAMPLE_COLUMNS, SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
-from .model import backbone, section_samples
+from .kernels.layout import SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
+from .model import backbone, section_samples, tip_pose
 from .pacing import Pacer
 from .params import ArmParams
 from .preset import Preset
-from .recorder import Recorder
+from .recorder import CONTROL, ROW_WIDTH, Recorder
 from .schedule import Schedule
 from .trajectory import Trajectory, describe_status
 
@@ -135,6 +141,10 @@ class Snapshot:
     integrator_steps: int  # accepted steps since the last reset
     rejected_steps: int
     diagnostics: Diagnostics | None = field(default=None)
+    control_mode: str = "manual"  # "manual" (the sliders) or a controller's kind
+    control_gains: tuple[float, float] = (CONTROL_OMEGA.default, CONTROL_ZETA.default)  # omega, zeta
+    target: tuple[float, float] | None = None  # [m] the tip target now (None: no controller)
+    control: np.ndarray | None = None  # the controller's last row (`layout.CONTROL_COLUMNS`)
 
 
 @dataclass(frozen=True)
@@ -144,6 +154,7 @@ class Export:
     params: ArmParams  # in effect at the first row kept
     info: dict
     rows: int  # rows the export will yield unless the recording is reset meanwhile
+    columns: tuple[str, ...] = COLUMNS  # of each row: CONTROLLED_COLUMNS once a controller ran
 
 
 class SimEngine:
@@ -177,6 +188,7 @@ class SimEngine:
         self._grid = np.empty(MAX_STEPS_PER_TICK + 1)
         self._out_y = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_STATE))
         self._out_tau = np.empty((MAX_STEPS_PER_TICK + 1, 6))
+        self._out_ctrl = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_CONTROL_COLUMNS))
         self._stats = np.zeros(3, dtype=np.int64)
         self._last = np.empty(layout.N_STATE + 1)  # [t, y] of the integrator's last accepted step
         self._inputs_cache: tuple = (None, None, None)  # (key, schedule table, breakpoints)
@@ -258,6 +270,10 @@ class SimEngine:
                 integrator_steps=self._steps_accepted,
                 rejected_steps=self._steps_rejected,
                 diagnostics=self._diagnostics,
+                control_mode="manual" if self._controller is None else self._controller.kind,
+                control_gains=self._gains,
+                target=self._target_now(),
+                control=None if self._controller is None else self._ctrl_row.copy(),
             )
 
     @property
@@ -289,6 +305,8 @@ class SimEngine:
             "rejected_steps": self._steps_rejected,
             "status": self._failure or "ok",
             "live_inputs": describe(self._tau_inputs),
+            "controller": None if self._controller is None else self._controller.to_dict(),
+            "controlled": self._ever_controlled,
         }
 
     def trajectory(self) -> Trajectory:
@@ -296,7 +314,7 @@ class SimEngine:
         with self._lock:
             rows = self._recorder.latest()
             params = self._params_at(rows[0, SAMPLE_T]) if rows.shape[0] else self._params
-            return self._recorder.to_trajectory(params, self._info(), rows)
+            return self._recorder.to_trajectory(params, self._info(), rows, controlled=self._ever_controlled)
 
     def export(self) -> tuple[Export, Iterator[np.ndarray]]:
         """The recording as an `Export` and an iterator of row chunks, for downloads.
@@ -313,7 +331,9 @@ class SimEngine:
             first, end = self._recorder.bounds()
             generation = self._recorder.generation
             t_first = self._recorder.row_at(first)[SAMPLE_T] if end > first else 0.0
-            export = Export(self._params_at(t_first), self._info(), end - first)
+            columns = CONTROLLED_COLUMNS if self._ever_controlled else COLUMNS
+            export = Export(self._params_at(t_first), self._info(), end - first, columns)
+        width = len(columns)
 
         def chunks():
             a = first
@@ -327,7 +347,7 @@ class SimEngine:
                         return
                     block = self._recorder.rows_between(a, min(a + EXPORT_CHUNK_ROWS, end))
                 a += block.shape[0]
-                yield block
+                yield block[:, :width]
 
         return export, chunks()
 
@@ -341,10 +361,19 @@ class SimEngine:
         self._tau_sliders = preset.schedule(0.0)
         self._tau_inputs = tau_inputs(preset.tau_range, self._tau_sliders)
         self._preset_seq += 1
+        self._controller: Controller | None = None
+        self._gains = (CONTROL_OMEGA.default, CONTROL_ZETA.default)
         self._reset_state()
 
     def _reset_state(self) -> None:
         self._y = np.concatenate([self._preset.q0, self._preset.qd0]).astype(float)
+        if self._preset.controller is not None:  # a preset's own closed loop comes back on reset
+            self._set_controller(self._preset.controller)
+        elif self._controller is not None:
+            self._set_controller(self._controller)
+        self._ever_controlled = self._controller is not None
+        self._ctrl_row = np.full(layout.N_CONTROL_COLUMNS, np.nan)
+        self._last_tau = self._tau_sliders.copy()
         self._step = 0
         self._partial_t: float | None = None  # [s] time of a state between two samples, if any
         self._failure = None
@@ -355,8 +384,36 @@ class SimEngine:
         self._step_size = np.array([PHYSICS_DT])
         self._steps_accepted = 0
         self._steps_rejected = 0
-        self._record(np.array([0.0]), self._y[None, :], self._current_tau()[None, :])
+        self._record(np.array([0.0]), self._y[None, :], self._current_tau()[None, :], None)
         self._update_diagnostics(force=True)
+
+    def _set_controller(self, controller: Controller | None) -> None:
+        """Drive the arm by ``controller`` (None: the sliders); its reference starts afresh at the arm."""
+        self._controller = controller
+        self._cstate = new_state()
+        if controller is not None:
+            self._gains = (controller.omega, controller.zeta)
+            self._cvec = self._control_vector(controller)
+            self._ever_controlled = True
+
+    def _control_vector(self, controller: Controller) -> np.ndarray:
+        """The kernel's vector: posture the preset's initial pose, torque limits its slider ranges."""
+        return control_vector(controller, self._params, self._preset.q0, self._preset.tau_range)
+
+    def _update_controller(self, controller: Controller) -> None:
+        """Change the running controller's target or gains; its reference carries on from where it is."""
+        self._controller = controller
+        self._gains = (controller.omega, controller.zeta)
+        self._cvec = self._control_vector(controller)
+
+    def _target_now(self) -> tuple[float, float] | None:
+        if self._controller is None:
+            return None
+        target = self._controller.target_at(self._step * PHYSICS_DT)
+        if target is None:  # a joint set point: its tip
+            x, z, _ = tip_pose(np.asarray(self._controller.q_target))
+            return (x, z)
+        return (float(target[0]), float(target[1]))
 
     def _params_at(self, t: float) -> ArmParams:
         """The parameters in effect at simulated time t (from the change log)."""
@@ -367,6 +424,8 @@ class SimEngine:
         return chosen
 
     def _current_tau(self) -> np.ndarray:
+        if self._controller is not None:
+            return self._last_tau.copy()
         if self._input_source == "schedule":
             return self._preset.schedule(self._step * PHYSICS_DT)
         return self._tau_sliders.copy()
@@ -410,6 +469,8 @@ class SimEngine:
                     raise InvalidCommandError(f"parameters not changed: {exc}") from None
                 self._params = params
                 self._pvec = params.to_vector()
+                if self._controller is not None:  # the gains follow the arm's mass matrix
+                    self._cvec = self._control_vector(self._controller)
                 self._param_log.append((self._step * PHYSICS_DT, params))
                 self._event("params", changes=_plain(changes))
                 self._update_diagnostics(force=True)
@@ -419,6 +480,20 @@ class SimEngine:
             case SetInputSource(source=source):
                 self._input_source = source
                 self._event("input source", source=source)
+            case SetControlMode(mode=mode):
+                self._apply_control_mode(mode)
+            case SetTarget(x=x, z=z):
+                if self._controller is None:
+                    raise InvalidCommandError("no controller is running: choose a control mode first")
+                if self._controller.kind != "tip_impedance" and self._controller.q_target is not None:
+                    self._update_controller(self._controller.replace(q_target=None, target=(x, z)))
+                else:
+                    self._update_controller(self._controller.replace(target=(x, z), path=None))
+            case SetControlGains(omega=omega, zeta=zeta):
+                self._gains = (omega, zeta)
+                if self._controller is not None:
+                    self._update_controller(self._controller.replace(omega=omega, zeta=zeta))
+                self._event("control gains", omega=omega, zeta=zeta)
             case Play():
                 if self._failure is not None:
                     raise InvalidCommandError(
@@ -445,6 +520,28 @@ class SimEngine:
                 self._load(preset)
             case _:
                 raise InvalidCommandError(f"unknown command {command!r}")
+
+    def _apply_control_mode(self, mode: str) -> None:
+        current = self._controller
+        if mode == "manual":
+            self._set_controller(None)
+            self._tau_sliders[:] = np.clip(self._last_tau, *self._tau_bounds())
+        elif current is None:
+            x, z, _ = tip_pose(self._y[:6])  # start where the tip is: switching on moves nothing
+            omega, zeta = self._gains
+            self._set_controller(make_controller(mode, target=(x, z), omega=omega, zeta=zeta))
+        elif mode == "tip_impedance" and current.q_target is not None:
+            x, z, _ = tip_pose(np.asarray(current.q_target))
+            self._set_controller(current.replace(kind=mode, q_target=None, target=(x, z)))
+        else:
+            self._set_controller(current.replace(kind=mode))
+        self._event("control mode", mode=mode)
+
+    def _tau_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return (
+            np.array([spec.min for spec in self._tau_inputs]),
+            np.array([spec.max for spec in self._tau_inputs]),
+        )
 
     def _notify(self, message: str, seq: int) -> None:
         with self._lock:
@@ -514,13 +611,21 @@ class SimEngine:
             grid[0] = self._partial_t
         out_y = self._out_y[: n + 1]
         out_tau = self._out_tau[: n + 1]
-        table, breaks = self._input_table()
+        out_ctrl = self._out_ctrl[: n + 1] if self._controller is not None else None
         h_min = 1e-14 * max(1.0, grid[-1])
         started = time.perf_counter()
-        written, status = ki.dp54_advance(
-            self._y, grid, breaks, self._pvec, table, LIVE_RTOL, LIVE_ATOL,
-            self._step_size, h_min, _tick_step_budget(n), out_y, out_tau, self._stats, self._last,
-        )  # fmt: skip
+        if out_ctrl is None:
+            table, breaks = self._input_table()
+            written, status = ki.dp54_advance(
+                self._y, grid, breaks, self._pvec, table, LIVE_RTOL, LIVE_ATOL,
+                self._step_size, h_min, _tick_step_budget(n), out_y, out_tau, self._stats, self._last,
+            )  # fmt: skip
+        else:  # the controller at every sample, its torque held to the next (as `simulate` runs it)
+            written, status = kc.controlled_advance(
+                kc.METHOD_DP54, self._y, grid, self._pvec, self._cvec, self._cstate, LIVE_RTOL, LIVE_ATOL,
+                self._step_size, h_min, _tick_step_budget(n), out_y, out_tau, out_ctrl, self._stats,
+                self._last,
+            )  # fmt: skip
         elapsed = time.perf_counter() - started
         self._seconds_per_sample = 0.8 * self._seconds_per_sample + 0.2 * elapsed / max(written - 1, 1)
         first = self._step
@@ -536,8 +641,13 @@ class SimEngine:
                 # state reached, so the next tick carries on from it instead of starting over.
                 self._partial_t = float(self._last[0])
                 self._y = self._last[1:].copy()
+            if out_ctrl is not None:
+                self._last_tau = out_tau[written - 1].copy()
+                self._ctrl_row = out_ctrl[written - 1].copy()
             if keep:
-                self._record(grid[keep], out_y[keep], out_tau[keep])
+                self._record(
+                    grid[keep], out_y[keep], out_tau[keep], None if out_ctrl is None else out_ctrl[keep]
+                )
             now = time.monotonic()
             self._pacer.record(now, self._step * PHYSICS_DT)
         if status == layout.STATUS_STEP_BUDGET and (written > 1 or self._partial_t is not None):
@@ -548,8 +658,9 @@ class SimEngine:
             self._fail(describe_status(status, t_fail, self._y, self._params))
         return written - 1
 
-    def _record(self, t: np.ndarray, y: np.ndarray, tau: np.ndarray) -> None:
-        rows = np.empty((t.shape[0], N_SAMPLE_COLUMNS))
+    def _record(self, t: np.ndarray, y: np.ndarray, tau: np.ndarray, control: np.ndarray | None) -> None:
+        rows = np.empty((t.shape[0], ROW_WIDTH))
+        rows[:, CONTROL] = np.nan if control is None else control
         rows[:, SAMPLE_T] = t
         rows[:, SAMPLE_Q] = y[:, :6]
         rows[:, SAMPLE_QD] = y[:, 6:]
@@ -611,6 +722,10 @@ def warm_up(progress=None) -> None:
     say(0.5, "engine tick")
     engine._apply(Step(2 * PHYSICS_DT))
     engine._apply(SetInputSource("schedule"))
+    engine._apply(Step(2 * PHYSICS_DT))
+    say(0.6, "controllers")
+    engine._apply(SetControlMode("tip_impedance"))  # one kernel runs every law
+    engine._apply(SetTarget(0.7, 0.2))
     engine._apply(Step(2 * PHYSICS_DT))
     engine._update_diagnostics(force=True)  # with q' != 0: the skew check's complex-step kernels too
     say(0.8, "drawing")

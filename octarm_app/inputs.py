@@ -132,6 +132,17 @@ def _vector(
 
 SPEED = NumberInput("speed", "speed factor [x real time]", "x", 0.1, 10.0, 0.1, 1.0)
 INPUT_SOURCE = ChoiceInput("input_source", "input source", ("sliders", "schedule"), "sliders")
+CONTROL_MODE = ChoiceInput(
+    "control_mode",
+    "mode",
+    ("manual", "joint_pd", "computed_torque", "tip_impedance"),  # "manual": the torque sliders
+    "manual",
+)
+CONTROL_OMEGA = NumberInput("omega", "bandwidth [rad/s]", "rad/s", 1.0, 100.0, 0.5, 20.0)
+CONTROL_ZETA = NumberInput("zeta", "damping ratio", "1", 0.1, 3.0, 0.05, 1.0)
+# The target may go anywhere the arm could ever be drawn; out-of-reach targets are the controller's to handle.
+TARGET_X = NumberInput("target_x", "target x [m]", "m", -5.0, 5.0, 0.001, 0.75)
+TARGET_Z = NumberInput("target_z", "target z [m]", "m", -5.0, 5.0, 0.001, 0.25)
 MASS = NumberInput("mass", "mass [kg]", "kg", 0.05, 10.0, 0.05, 1.0)
 RADIUS = NumberInput("radius", "radius [m]", "m", 0.0, 0.1, 0.001, 0.03)
 MASS_DISTRIBUTION = ChoiceInput(

@@ -1,7 +1,8 @@
 """A bounded record of a live simulation: a preallocated ring buffer.
 
 Memory is fixed at construction (``capacity`` rows of float64, one recorded
-sample each, columns as `kernels.layout.SAMPLE_COLUMNS`), so a session left
+sample each, columns as `kernels.layout.SAMPLE_COLUMNS` then
+`kernels.layout.CONTROL_COLUMNS`, NaN while no controller runs), so a session left
 running for hours never grows; once full, the oldest samples are overwritten
 and counted in ``dropped``.
 """
@@ -10,9 +11,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels.layout import N_SAMPLE_COLUMNS, SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
+from .kernels.layout import (
+    N_CONTROL_COLUMNS,
+    N_SAMPLE_COLUMNS,
+    SAMPLE_OUTPUTS,
+    SAMPLE_Q,
+    SAMPLE_QD,
+    SAMPLE_T,
+    SAMPLE_TAU,
+)
 from .params import ArmParams
 from .trajectory import Trajectory
+
+ROW_WIDTH = N_SAMPLE_COLUMNS + N_CONTROL_COLUMNS
+CONTROL = slice(N_SAMPLE_COLUMNS, ROW_WIDTH)
 
 
 class Recorder:
@@ -21,7 +33,7 @@ class Recorder:
     def __init__(self, capacity: int):
         if capacity < 2:
             raise ValueError(f"capacity must be >= 2 samples, got {capacity}")
-        self._rows = np.empty((capacity, N_SAMPLE_COLUMNS))
+        self._rows = np.empty((capacity, ROW_WIDTH))
         self._next = 0  # index the next row is written to
         self._count = 0
         self._total = 0  # rows appended since the last clear (absolute index of the next row)
@@ -51,7 +63,7 @@ class Recorder:
         self.generation += 1
 
     def append(self, rows: np.ndarray) -> None:
-        """Append rows (k, N_SAMPLE_COLUMNS) in time order."""
+        """Append rows (k, `ROW_WIDTH`) in time order."""
         self._total += rows.shape[0]
         overflow = max(0, self._count + rows.shape[0] - self.capacity)
         rows = rows[-self.capacity :]
@@ -86,9 +98,14 @@ class Recorder:
         return self._rows[idx]
 
     def to_trajectory(
-        self, params: ArmParams, info: dict | None = None, rows: np.ndarray | None = None
+        self,
+        params: ArmParams,
+        info: dict | None = None,
+        rows: np.ndarray | None = None,
+        controlled: bool = False,
     ) -> Trajectory:
-        """The held rows (or ``rows``, in this layout) as a `Trajectory`."""
+        """The held rows (or ``rows``, in this layout) as a `Trajectory`; with the controller's
+        columns as its ``control`` if ``controlled``."""
         rows = self.latest() if rows is None else rows
         return Trajectory(
             t=rows[:, SAMPLE_T].copy(),
@@ -98,4 +115,5 @@ class Recorder:
             params=params,
             info=dict(info or {}),
             outputs=np.ascontiguousarray(rows[:, SAMPLE_OUTPUTS]),
+            control=np.ascontiguousarray(rows[:, CONTROL]) if controlled else None,
         )

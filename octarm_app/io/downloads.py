@@ -20,20 +20,22 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from .trajectory_csv import run_metadata, write_csv_stream
+from .trajectory_csv import COLUMNS, run_metadata, write_csv_stream
 
 COMPRESS_LEVEL = 1
 
 
-def csv_gz_bytes(chunks: Iterable[np.ndarray]) -> tuple[bytes, int, str]:
-    """(gzip file bytes, data rows, SHA-256 of the uncompressed CSV)."""
+def csv_gz_bytes(chunks: Iterable[np.ndarray], columns: tuple[str, ...] = COLUMNS) -> tuple[bytes, int, str]:
+    """(gzip file bytes, data rows, SHA-256 of the uncompressed CSV) of chunks ``columns`` wide."""
     buf = io.BytesIO()
     with gzip.GzipFile(fileobj=buf, mode="wb", compresslevel=COMPRESS_LEVEL, mtime=0) as gz:
-        rows, sha = write_csv_stream(chunks, gz)
+        rows, sha = write_csv_stream(chunks, gz, columns)
     return buf.getvalue(), rows, sha
 
 
-def run_zip_bytes(chunks: Iterable[np.ndarray], stem: str, params, info: dict) -> tuple[bytes, int]:
+def run_zip_bytes(
+    chunks: Iterable[np.ndarray], stem: str, params, info: dict, columns: tuple[str, ...] = COLUMNS
+) -> tuple[bytes, int]:
     """A zip of ``stem.csv`` and its sidecar ``stem.json``; returns (zip bytes, data rows).
 
     ``params`` are the parameters at the first row; ``info`` the run's facts
@@ -50,9 +52,11 @@ def run_zip_bytes(chunks: Iterable[np.ndarray], stem: str, params, info: dict) -
 
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=COMPRESS_LEVEL) as zf:
         with zf.open(f"{stem}.csv", "w", force_zip64=True) as entry:
-            rows, sha = write_csv_stream(remember_first(chunks), entry)
+            rows, sha = write_csv_stream(remember_first(chunks), entry, columns)
         q0 = first[0][1:7].tolist() if first else None
         qd0 = first[0][7:13].tolist() if first else None
-        meta = run_metadata(params, q0, qd0, info, csv_rows=rows, csv_sha256=sha, csv_name=f"{stem}.csv")
+        meta = run_metadata(
+            params, q0, qd0, info, csv_rows=rows, csv_sha256=sha, csv_name=f"{stem}.csv", columns=columns
+        )
         zf.writestr(f"{stem}.json", json.dumps(meta, indent=2))
     return buf.getvalue(), rows
