@@ -228,7 +228,8 @@ def control_vector(controller: Controller, params: ArmParams, q0, tau_limit=None
         Used when ``controller.tau_limit`` is None; None there too: no limit.
     """
     c = np.zeros(layout.C_SIZE)
-    posture = np.asarray(controller.posture if controller.posture is not None else q0, dtype=float)
+    # A writable copy: a read-only array (a preset's q0) would compile the kernels a second time.
+    posture = np.array(controller.posture if controller.posture is not None else q0, dtype=float)
     if posture.shape != (6,) or posture[:3].min() <= params.min_length:
         raise FieldError("posture", f"posture must be 6 numbers with lengths > min_length, got {posture}")
     M = np.empty((6, 6))

@@ -384,12 +384,13 @@ def test_warm_up_compiles_everything_the_live_app_calls():
 import json
 from numba.core.registry import CPUDispatcher
 import octarm_app.kernels.arm as arm, octarm_app.kernels.integrators as ki
+import octarm_app.kernels.control as kc, octarm_app.kernels.kinematics as kk
 from octarm_app import engine as eng
 from octarm_app.io.presets import list_presets
 from octarm_app.model import backbone, section_samples
 
 def signatures():
-    return {f"{m.__name__}.{n}": len(f.signatures) for m in (arm, ki) for n in dir(m)
+    return {f"{m.__name__}.{n}": len(f.signatures) for m in (arm, ki, kc, kk) for n in dir(m)
             if isinstance(f := getattr(m, n), CPUDispatcher)}
 
 eng.warm_up()
@@ -401,6 +402,11 @@ for preset in list_presets():
     e._apply(eng.UpdateParams({"mass": 2.0}))
     e._apply(eng.UpdateParams({"mass_distribution": "per_section", "section_masses": None}))
     e._apply(eng.Step(0.02))
+    for mode in ("joint_pd", "computed_torque", "tip_impedance"):
+        e._apply(eng.SetControlMode(mode))
+        e._apply(eng.SetTarget(0.7, 0.2))
+        e._apply(eng.SetControlGains(10.0, 0.8))
+        e._apply(eng.Step(0.02))
     e._update_diagnostics(force=True)
     s = e.snapshot()
     backbone(s.q, 96)

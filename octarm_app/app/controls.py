@@ -29,6 +29,9 @@ from viser import _messages
 
 from .. import engine as eng
 from ..inputs import (
+    CONTROL_MODE,
+    CONTROL_OMEGA,
+    CONTROL_ZETA,
     INPUT_SOURCE,
     MASS,
     MASS_DISTRIBUTION,
@@ -47,6 +50,13 @@ log = logging.getLogger(__name__)
 QUIET_SECONDS = 0.15  # [s] without edits before a widget is set back to the engine's value
 RUN_BUTTONS = ("Play", "Pause", "Step 10 ms", "Reset")
 INPUT_SOURCE_LABELS = {"sliders": "sliders", "schedule": "preset schedule"}
+CONTROL_MODE_LABELS = {
+    "manual": "manual (torque sliders)",
+    "joint_pd": "joint PD",
+    "computed_torque": "computed torque",
+    "tip_impedance": "tip impedance",
+}
+assert tuple(CONTROL_MODE_LABELS) == CONTROL_MODE.options
 MAX_TRACKED_COMMANDS = 4096  # command sequence numbers remembered to route notices to their sender
 
 
@@ -115,9 +125,38 @@ class ControlPanel:
                 lambda s: INPUT_SOURCE_LABELS[s.input_source],
                 lambda v: eng.SetInputSource(by_label.get(v, v) if isinstance(v, str) else repr(v)),
             )
+        with gui.add_folder("Control"):
+            self.control_status = gui.add_markdown("")
+            self.control_mode = gui.add_dropdown(
+                CONTROL_MODE.label,
+                tuple(CONTROL_MODE_LABELS.values()),
+                initial_value=CONTROL_MODE_LABELS["manual"],
+            )
+            by_mode_label = {v: k for k, v in CONTROL_MODE_LABELS.items()}
+            self._bind(
+                self.control_mode,
+                lambda s: CONTROL_MODE_LABELS[s.control_mode],
+                lambda v: eng.SetControlMode(by_mode_label.get(v, v) if isinstance(v, str) else repr(v)),
+            )
+            self.omega = self._slider(
+                CONTROL_OMEGA,
+                lambda s: s.control_gains[0],
+                lambda v: eng.SetControlGains(v, self._engine.snapshot().control_gains[1]),
+            )
+            self.zeta = self._slider(
+                CONTROL_ZETA,
+                lambda s: s.control_gains[1],
+                lambda v: eng.SetControlGains(self._engine.snapshot().control_gains[0], v),
+            )
+            gui.add_markdown("Drag the red target in the scene (x-z plane); the tip follows.")
         with gui.add_folder("Inputs"):
+            # While a controller drives, the sliders show its torques (and take no edits).
             self.tau = [
-                self._slider(spec, lambda s, i=i: s.tau_sliders[i], lambda v, i=i: eng.SetTau(i, v))
+                self._slider(
+                    spec,
+                    lambda s, i=i: s.tau[i] if s.control_mode != "manual" else s.tau_sliders[i],
+                    lambda v, i=i: eng.SetTau(i, v),
+                )
                 for i, spec in enumerate(snap.tau_inputs)
             ]
             gui.add_button("zero all").on_click(self._guarded(self._on_zero))
@@ -191,7 +230,7 @@ class ControlPanel:
                 callback(event)
             except Exception as exc:
                 log.exception("GUI callback failed")
-                self._notify(getattr(event, "client", None), "Internal error", f"{type(exc).__name__}: {exc}")
+                self.notify(getattr(event, "client", None), "Internal error", f"{type(exc).__name__}: {exc}")
 
         return run
 
@@ -203,9 +242,9 @@ class ControlPanel:
         try:
             command = build(binding.handle.value)
         except InvalidCommandError as exc:
-            self._notify(event.client, "Not applied", str(exc))
+            self.notify(event.client, "Not applied", str(exc))
             return
-        seq = self._post_from(event, command)
+        seq = self.post_from(event, command)
         if seq is not None:
             binding.pending_seq = seq
 
@@ -217,13 +256,13 @@ class ControlPanel:
                 binding.edited_at = time.monotonic()
         client = self._server.get_clients().get(client_id)
         label = getattr(handle, "label", "a setting")
-        self._notify(client, "Not applied", f"{label}: that value is not allowed here")
+        self.notify(client, "Not applied", f"{label}: that value is not allowed here")
 
-    def _post_from(self, event, command) -> int | None:
+    def post_from(self, event, command) -> int | None:
         try:
             seq = self._engine.post(command)
         except InvalidCommandError as exc:
-            self._notify(event.client, "Not applied", str(exc))
+            self.notify(event.client, "Not applied", str(exc))
             return None
         self._remember(seq, event.client_id)
         return seq
@@ -250,12 +289,12 @@ class ControlPanel:
             "Reset": eng.Reset,
         }.get(event.target.value)
         if command is not None:
-            self._post_from(event, command())
+            self.post_from(event, command())
 
     def _on_zero(self, event) -> None:
         if event.client is None:
             return
-        seq = self._post_from(event, eng.SetTauVector((0.0,) * 6))
+        seq = self.post_from(event, eng.SetTauVector((0.0,) * 6))
         for binding in self._bindings:
             if seq is not None and any(binding.handle is h for h in self.tau):
                 binding.pending_seq, binding.dirty = seq, True
@@ -279,9 +318,7 @@ class ControlPanel:
         if event.client is None:
             return
         if not self._download_lock.acquire(blocking=False):
-            self._notify(
-                event.client, "Download", "another download is being prepared; try again in a moment"
-            )
+            self.notify(event.client, "Download", "another download is being prepared; try again in a moment")
             return
         try:
             name, data = build()
@@ -305,7 +342,7 @@ class ControlPanel:
 
         self._download(event, build)
 
-    def _notify(self, client, title: str, body: str) -> None:
+    def notify(self, client, title: str, body: str) -> None:
         clients = [client] if client is not None else list(self._server.get_clients().values())
         for c in clients:
             c.add_notification(title, body, color="yellow", auto_close_seconds=8.0)
@@ -318,10 +355,13 @@ class ControlPanel:
             self._shown_preset_seq = snap.preset_seq
             for handle, spec in zip(self.tau, snap.tau_inputs):
                 handle.min, handle.max, handle.step = spec.min, spec.max, spec.step
-        schedule = snap.input_source == "schedule"
-        for handle in self.tau:  # in schedule mode the preset drives the inputs
-            if handle.disabled != schedule:
-                handle.disabled = schedule
+        # The preset's schedule or a controller drives the inputs: the sliders only show them.
+        driven = snap.input_source == "schedule" or snap.control_mode != "manual"
+        for handle in self.tau:
+            if handle.disabled != driven:
+                handle.disabled = driven
+        if self.input_source.disabled != (snap.control_mode != "manual"):
+            self.input_source.disabled = snap.control_mode != "manual"
         now = time.monotonic()
         for b in self._bindings:
             if b.pending_seq > snap.applied_seq or now - b.edited_at < QUIET_SECONDS:

@@ -16,13 +16,18 @@ sender's widget back to the value the server holds. The app's callbacks and
 the engine's commands check again (defence in depth); this layer keeps bad
 values from ever being stored or broadcast.
 
-This uses two private viser names (the websocket interface's handler table
-and ``GuiApi._handle_gui_updates``); viser is pinned to 1.1.x for it, and
+`install_pose_filter` does the same for the poses of dragged transform
+controls (the controller's target): a pose is checked and projected by the
+app before viser stores or echoes it.
+
+This uses private viser names (the websocket interface's handler table and
+``GuiApi._handle_gui_updates``); viser is pinned to 1.1.x for it, and
 tests/test_hostile_client.py checks the behaviour over a real websocket.
 """
 
 from __future__ import annotations
 
+import inspect
 import logging
 import math
 from collections.abc import Callable
@@ -89,3 +94,42 @@ def install(server: viser.ViserServer, on_refused: Callable[[int, object], None]
         await original(client_id, message)
 
     interface.register_handler(_messages.GuiUpdateMessage, filtered)
+
+
+PoseCheck = Callable[[str, tuple, tuple], "tuple[tuple, tuple] | None"]
+
+
+def install_pose_filter(
+    server: viser.ViserServer, check: PoseCheck, on_refused: Callable[[int, str], None]
+) -> None:
+    """Put ``check`` in front of viser's handlers of transform-control drags (the target gizmo).
+
+    viser stores a dragged gizmo's pose as the browser sends it and echoes it to
+    the other browsers. ``check(name, position, wxyz)`` returns the pose to keep
+    instead (e.g. projected onto the motion plane), or None to drop the message;
+    a dropped message never reaches viser, and ``on_refused(client_id, name)``
+    is told.
+    """
+    interface = server.scene._websock_interface
+    cls = _messages.TransformControlsUpdateMessage
+    originals = list(interface._incoming_handlers.get(cls, []))
+    for handler in originals:
+        interface.unregister_handler(cls, handler)
+
+    async def filtered(client_id, message: _messages.TransformControlsUpdateMessage) -> None:
+        try:
+            pose = check(message.name, tuple(message.position), tuple(message.wxyz))
+        except Exception:  # a malformed message: never let it reach viser's handlers
+            log.info("dropped a malformed gizmo update from client %s", client_id, exc_info=True)
+            pose = None
+        if pose is None:
+            log.info("dropped a gizmo update from client %s: %.200r", client_id, message)
+            on_refused(client_id, str(getattr(message, "name", "")))
+            return
+        message.position, message.wxyz = pose
+        for handler in originals:
+            result = handler(client_id, message)
+            if inspect.isawaitable(result):
+                await result
+
+    interface.register_handler(cls, filtered)

@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 
 from ..engine import PHYSICS_DT, RECORD_EVERY, Snapshot
+from ..kernels.layout import K_OUT_OF_REACH, K_SATURATED, K_TIP_ERROR
+
+MODE_NAMES = {"joint_pd": "joint PD", "computed_torque": "computed torque", "tip_impedance": "tip impedance"}
 
 
 def _vec(values, fmt: str = "{:+.4f}") -> str:
@@ -34,6 +37,8 @@ def format_readouts(snap: Snapshot) -> str:
             ("det M", f"{d.det_mass_matrix:.4e}"),
             ("skew residual of M' - 2V", f"{d.skew_residual:.1e}"),
         ]
+    if snap.target is not None:
+        rows.append(("control", format_control(snap).replace("**", "")))
     rate = 1.0 / (RECORD_EVERY * PHYSICS_DT)
     recording = f"{snap.recorded:,} / {snap.recorder_capacity:,} samples at {rate:g} Hz"
     if snap.recorder_dropped:
@@ -53,3 +58,20 @@ def format_status(snap: Snapshot) -> str:
         return f"**⏸ Paused** at t = {snap.t:.3f} s. Press **Play** to run."
     speed = "unpaced" if math.isinf(snap.speed) else f"speed {snap.speed:g}x"
     return f"**▶ Running**: t = {snap.t:.2f} s, {snap.realtime_factor:.2f}x real time ({speed})"
+
+
+def format_control(snap: Snapshot) -> str:
+    """One line for the Control folder: the law, the target, how far the tip is, and any warning."""
+    if snap.target is None or snap.control is None:
+        return "**Manual**: the torque sliders drive the arm. Choose a mode to control the tip."
+    name = MODE_NAMES.get(snap.control_mode, snap.control_mode)
+    x, z = snap.target
+    line = f"**{name}**: target ({x:+.3f}, {z:+.3f}) m"
+    error = float(snap.control[K_TIP_ERROR])
+    if math.isfinite(error):
+        line += f", tip error {1e3 * error:.2f} mm"
+    if snap.control[K_OUT_OF_REACH] == 1.0:
+        line += ". **⚠ Target out of reach**: the tip holds the nearest pose it can"
+    elif snap.control[K_SATURATED] == 1.0:
+        line += ". Torques at their limits (the slider ranges)"
+    return line

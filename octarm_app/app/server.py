@@ -26,11 +26,12 @@ import viser
 from .. import engine as eng
 from ..inputs import InvalidCommandError, check_preset_fits
 from ..io.presets import DEFAULT_PRESET, PresetError, list_presets, load_preset
-from ..kernels.layout import SAMPLE_Q, SAMPLE_T, SAMPLE_TAU
+from ..kernels.layout import K_TIP_ERROR, N_SAMPLE_COLUMNS, SAMPLE_Q, SAMPLE_T, SAMPLE_TAU
 from ..preset import Preset
 from .controls import ControlPanel
-from .readouts import format_readouts, format_status
+from .readouts import format_control, format_readouts, format_status
 from .scene import SECTION_COLORS, ArmScene
+from .target import PATH_SECONDS, TargetControl
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +68,7 @@ class ArmApp:
         snap = engine.snapshot()
         self.scene = ArmScene(server, snap)
         self.controls = ControlPanel(server, engine, presets)
+        self.target = TargetControl(server, self.controls.post_from, self.controls.notify)
         gui = server.gui
         with gui.add_folder("Readouts"):
             self.readouts = gui.add_markdown(format_readouts(snap))
@@ -89,6 +91,13 @@ class ArmApp:
                     ("moments", "curvature inputs [N m^2]", ("tau4", "tau5", "tau6")),
                 )
             }
+            self.plots["tip_error"] = gui.add_uplot(
+                data=(empty, empty),
+                series=({"label": "t [s]"}, {"label": "tip error [mm]", "stroke": "#dc2828", "width": 2}),
+                scales={"x": {"time": False}},
+                title="controller: tip to target [mm]",
+                aspect=1.8,
+            )
         self._failure_seq = snap.failure_seq
         self._notice_seq = snap.notice_seq
         self._last_error_notice = -math.inf
@@ -109,6 +118,7 @@ class ArmApp:
         snap = self.engine.snapshot()
         with self.server.atomic():
             self.scene.update(snap)
+            self.target.update(snap)
         if snap.failure_seq != self._failure_seq:
             self._failure_seq = snap.failure_seq
             if snap.failure:
@@ -133,15 +143,20 @@ class ArmApp:
         t = rows[:, SAMPLE_T]
         q = rows[:, SAMPLE_Q]
         tau = rows[:, SAMPLE_TAU]
+        error = rows[:, N_SAMPLE_COLUMNS + K_TIP_ERROR]
+        controlled = np.isfinite(error)  # NaN while the sliders drove the arm
         with self.server.atomic():
             self.plots["lengths"].data = (t, q[:, 0], q[:, 1], q[:, 2])
             self.plots["curvatures"].data = (t, q[:, 3], q[:, 4], q[:, 5])
             self.plots["forces"].data = (t, tau[:, 0], tau[:, 1], tau[:, 2])
             self.plots["moments"].data = (t, tau[:, 3], tau[:, 4], tau[:, 5])
+            self.plots["tip_error"].data = (t[controlled], 1e3 * error[controlled])
+            self.target.update_path(self.engine.recent(PATH_SECONDS))
 
     def publish_readouts(self, snap: eng.Snapshot) -> None:
         self.readouts.content = format_readouts(snap)
         self.controls.status.content = format_status(snap)
+        self.controls.control_status.content = format_control(snap)
         self.controls.recording.content = f"{snap.recorded:,} samples recorded"
 
     def publish_forever(self, stop: threading.Event) -> None:
