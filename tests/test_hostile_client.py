@@ -519,6 +519,67 @@ def _drive_the_arm(client: ViserClient) -> str | None:
     return None
 
 
+TARGET = "/control/target"
+HOSTILE_POSES = [
+    ((math.nan, 0.0, 0.2), (1.0, 0.0, 0.0, 0.0)),
+    ((0.5, 0.0, math.inf), (1.0, 0.0, 0.0, 0.0)),
+    ((1e308, 0.0, 0.2), (1.0, 0.0, 0.0, 0.0)),
+    ((5.5, 0.0, 0.2), (1.0, 0.0, 0.0, 0.0)),  # beyond the declared target range
+    ((0.5, 0.0, -7.0), (1.0, 0.0, 0.0, 0.0)),
+    ((0.5, 0.0), (1.0, 0.0, 0.0, 0.0)),  # wrong lengths
+    ((0.5, 0.0, 0.2, 1.0), (1.0, 0.0, 0.0)),
+]
+
+
+def _control_line(client: ViserClient) -> str:
+    text = readouts(client) or ""
+    return next((line for line in text.splitlines() if "| control |" in line), "")
+
+
+def test_forged_target_poses_never_reach_the_controller(app):
+    """Gizmo poses from a browser: non-finite, out of range or malformed ones are dropped before viser
+    stores or echoes them; a valid one off the plane or rotated is projected onto the plane."""
+    with ViserClient(app.url) as hostile, ViserClient(app.url) as observer:
+        hostile.set_value(hostile.find("mode").uuid, "tip impedance")
+        assert observer.wait_for(lambda: "tip impedance" in _control_line(observer), 10.0), (
+            "choosing a mode did not start the controller"
+        )
+        hostile.send_message(
+            vm.TransformControlsUpdateMessage(TARGET, wxyz=(0.9, 0.1, 0.3, 0.2), position=(0.6, 0.25, 0.2))
+        )
+        assert observer.wait_for(lambda: "target (+0.600, +0.200)" in _control_line(observer), 10.0), (
+            f"a valid drag did not move the target: {_control_line(observer)!r}"
+        )
+        assert observer.wait_for(
+            lambda: observer.scene.get(TARGET, {}).get("position") == (0.6, 0.0, 0.2), 5.0
+        )
+        for position, wxyz in HOSTILE_POSES:
+            hostile.send_raw(
+                msgspec.msgpack.encode(
+                    {
+                        "type": "TransformControlsUpdateMessage",
+                        "name": TARGET,
+                        "wxyz": wxyz,
+                        "position": position,
+                        "owner": "",
+                    }
+                )
+            )
+        hostile.send_message(
+            vm.TransformControlsUpdateMessage("/arm/backbone", wxyz=(1.0, 0.0, 0.0, 0.0), position=(9, 9, 9))
+        )
+        time.sleep(1.5)
+        assert "target (+0.600, +0.200)" in _control_line(observer), _control_line(observer)
+        with observer.lock:
+            shown = list(observer.positions.get(TARGET, []))
+        for position in shown:
+            assert all(math.isfinite(v) for v in position) and position[1] == 0.0, shown
+            assert abs(position[0]) <= 5.0 and abs(position[2]) <= 5.0, shown
+        assert any("Not applied" in str(n.get("title")) for n in hostile.notifications)
+        hostile.set_value(hostile.find("mode").uuid, "manual (torque sliders)")
+        assert observer.wait_for(lambda: _control_line(observer) == "", 10.0)
+
+
 def test_client_that_never_sent_a_camera_cannot_push_values(app):
     """viser runs no callback for a client before its first camera message, but it does store and
     broadcast that client's values: they must not stick either."""

@@ -102,6 +102,7 @@ class ViserClient:
         self.gui: dict[str, GuiElement] = {}
         self.scene: dict[str, dict] = {}
         self.notifications: list[dict] = []
+        self.positions: dict[str, list[tuple]] = {}  # every position received per scene node, in order
         self.errors: list[str] = []  # frames the client could not decode
         self.replayed = threading.Event()  # the server's initial state has arrived
         self.closed = threading.Event()
@@ -184,6 +185,9 @@ class ViserClient:
             self.scene[m.name] = {"type": type(m).__name__, **props}
         elif isinstance(m, vm.SceneNodeUpdateMessage):
             self.scene.setdefault(m.name, {}).update(m.updates)
+        elif isinstance(m, vm.SetPositionMessage):
+            self.positions.setdefault(m.name, []).append(tuple(m.position))
+            self.scene.setdefault(m.name, {})["position"] = tuple(m.position)
         elif isinstance(m, vm.RemoveSceneNodeMessage):
             self.scene.pop(m.name, None)
         elif isinstance(m, vm.NotificationShowMessage):
