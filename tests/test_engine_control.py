@@ -1,0 +1,123 @@
+"""The live engine's control modes: commands checked, the same closed loop as `simulate`, exports."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from octarm_app import simulate
+from octarm_app.control import TipImpedance
+from octarm_app.engine import (
+    LIVE_ATOL,
+    LIVE_RTOL,
+    InvalidCommandError,
+    LoadPreset,
+    Reset,
+    SetControlGains,
+    SetControlMode,
+    SetTarget,
+    SimEngine,
+    Step,
+)
+from octarm_app.io.presets import load_preset
+from octarm_app.io.trajectory_csv import CONTROLLED_COLUMNS
+from octarm_app.kernels import layout
+from octarm_app.model import tip_pose
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: SetControlMode("pid"),
+        lambda: SetControlMode(None),
+        lambda: SetTarget(math.nan, 0.2),
+        lambda: SetTarget(0.5, math.inf),
+        lambda: SetTarget(6.0, 0.0),
+        lambda: SetTarget("0.5", 0.2),
+        lambda: SetTarget(True, 0.2),
+        lambda: SetControlGains(0.0, 1.0),
+        lambda: SetControlGains(20.0, 5.0),
+        lambda: SetControlGains(20.0, math.nan),
+    ],
+)
+def test_control_commands_check_themselves(build):
+    with pytest.raises(InvalidCommandError, match=r"control_mode|target_[xz]|omega|zeta"):
+        build()
+
+
+def test_target_without_a_controller_is_a_notice_not_a_change():
+    engine = SimEngine(load_preset("octarm_interactive"))
+    engine.start()
+    try:
+        seq = engine.post(SetTarget(0.7, 0.2))
+        assert engine.wait_applied(seq)
+        snap = engine.snapshot()
+        assert snap.notice_command == seq and "no controller" in (snap.notice or "")
+        assert snap.control_mode == "manual" and snap.target is None
+    finally:
+        engine.stop()
+
+
+def test_engine_runs_the_same_closed_loop_as_simulate():
+    """The engine's ticks (DP5(4), rtol 1e-7) and one `simulate` call give the same samples."""
+    preset = load_preset("octarm_interactive")
+    engine = SimEngine(preset)
+    engine._apply(SetControlMode("tip_impedance"))
+    engine._apply(SetTarget(0.7, 0.3))
+    for _ in range(3):
+        engine._apply(Step(0.5))  # three engine calls, each ending with a control step
+    live = engine.trajectory()
+    law = TipImpedance(target=(0.7, 0.3), tau_limit=preset.tau_range)
+    run = simulate(
+        preset.params, preset.q0, tau=law, t_end=1.5, method="adaptive", rtol=LIVE_RTOL, atol=LIVE_ATOL
+    )
+    keep = np.searchsorted(run.t, live.t)
+    np.testing.assert_allclose(live.q, run.q[keep], rtol=0, atol=1e-12)
+    # Row 0 was recorded at the reset, before the controller was switched on (slider torques).
+    np.testing.assert_allclose(live.tau[1:], run.tau[keep][1:], rtol=0, atol=1e-9)
+    assert live.control is not None
+    np.testing.assert_allclose(live.control[1:], run.control[keep][1:], rtol=0, atol=1e-9)
+
+
+def test_manual_after_control_holds_the_pose_and_exports_carry_the_controller():
+    engine = SimEngine(load_preset("octarm_interactive"))
+    engine._apply(SetControlMode("computed_torque"))
+    engine._apply(SetTarget(0.7, 0.3))
+    for _ in range(3):
+        engine._apply(Step(1.0))
+    held = engine.snapshot()
+    assert held.control is not None and held.control[layout.K_TIP_ERROR] < 1e-3
+    engine._apply(SetControlMode("manual"))
+    np.testing.assert_allclose(engine.snapshot().tau_sliders, held.tau, rtol=0, atol=1e-12)
+    engine._apply(Step(1.0))
+    after = engine.snapshot()
+    x, z, _ = tip_pose(after.q)
+    assert math.hypot(x - 0.7, z - 0.3) < 2e-3, "the sliders took over the controller's last torques"
+    export, chunks = engine.export()
+    rows = np.concatenate(list(chunks))
+    assert export.columns == CONTROLLED_COLUMNS and rows.shape[1] == len(CONTROLLED_COLUMNS)
+    control = rows[:, len(CONTROLLED_COLUMNS) - layout.N_CONTROL_COLUMNS :]
+    controlled = np.isfinite(control[:, 0])
+    assert controlled.any() and not controlled.all(), "NaN where the sliders drove the arm"
+    assert export.info["controller"] is None and export.info["controlled"] is True
+
+
+def test_gains_follow_and_preset_controller_returns_on_reset():
+    engine = SimEngine(load_preset("octarm_interactive"))
+    engine._apply(LoadPreset(load_preset("control_tip_circle")))
+    snap = engine.snapshot()
+    assert snap.control_mode == "tip_impedance"
+    engine._apply(Step(1.0))
+    circle = engine.preset.controller.path
+    np.testing.assert_allclose(engine.snapshot().target, circle.at(1.0), atol=1e-12)
+    engine._apply(SetControlGains(10.0, 0.7))
+    engine._apply(SetTarget(0.75, 0.25))  # a drag ends the path
+    assert engine.snapshot().control_gains == (10.0, 0.7)
+    engine._apply(Step(0.5))
+    assert engine.snapshot().target == (0.75, 0.25)
+    engine._apply(Reset())
+    snap = engine.snapshot()
+    assert snap.control_mode == "tip_impedance" and snap.control_gains == (20.0, 1.0)
+    np.testing.assert_allclose(snap.target, circle.at(0.0), atol=1e-12)
