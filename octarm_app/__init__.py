@@ -7,6 +7,7 @@ in MODEL.md (see docs/model.md). Kernels are Numba-compiled; the browser app
 """
 
 from ._version import __version__
+from .control import Circle, ComputedTorque, Controller, JointPD, TipImpedance
 from .io.presets import load_preset
 from .io.trajectory_csv import write_trajectory
 from .model import (
@@ -29,10 +30,15 @@ from .trajectory import SimulationError, Trajectory
 __all__ = [
     "MIN_SECTION_LENGTH",
     "ArmParams",
+    "Circle",
+    "ComputedTorque",
+    "Controller",
+    "JointPD",
     "Preset",
     "Schedule",
     "Segment",
     "SimulationError",
+    "TipImpedance",
     "Trajectory",
     "__version__",
     "backbone",

@@ -23,7 +23,7 @@ from octarm_app.control import (
     control_vector,
     default_length_range,
 )
-from octarm_app.io.presets import load_preset
+from octarm_app.io.presets import load_preset, preset_names
 from octarm_app.kernels import layout
 from octarm_app.kernels.kinematics import tip_bias_acceleration, tip_jacobian
 from octarm_app.model import mass_matrix
@@ -245,3 +245,18 @@ def test_preset_controller_drives_the_run_and_the_csv(tmp_path):
     sidecar = json.loads(path.with_suffix(".json").read_text())
     assert sidecar["controller"]["kind"] == "tip_impedance"
     assert sidecar["controller"]["tau_limit"] == list(preset.tau_range)
+
+
+@pytest.mark.parametrize("preset", preset_names())
+def test_every_gain_the_app_offers_keeps_every_shipped_arm_in_its_domain(preset):
+    """The corners of the Control folder's sliders (bandwidth 1-100 rad/s, damping ratio 0.1-3)."""
+    from octarm_app.inputs import CONTROL_OMEGA, CONTROL_ZETA
+
+    p = load_preset(preset)
+    for law in LAWS:
+        for omega in (CONTROL_OMEGA.min, CONTROL_OMEGA.max):
+            for zeta in (CONTROL_ZETA.min, CONTROL_ZETA.max):
+                controller = law(target=(0.7, 0.3), omega=omega, zeta=zeta, tau_limit=p.tau_range)
+                traj = simulate(p.params, p.q0, tau=controller, t_end=3.0)
+                assert traj.info["status"] == "ok"
+                assert np.all(np.isfinite(traj.q))
