@@ -58,14 +58,15 @@ from .commands import (
     Step,
     UpdateParams,
 )
-from .control import Controller, control_vector, make_controller, new_state
+from .control import Controller, control_vector
 from .inputs import CONTROL_OMEGA, CONTROL_ZETA, NumberInput, describe, tau_inputs
 from .io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS
 from .kernels import arm, layout
 from .kernels import control as kc
 from .kernels import integrators as ki
 from .kernels.layout import SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
-from .model import backbone, section_samples, tip_pose
+from .live_control import LiveControl
+from .model import backbone, section_samples
 from .pacing import Pacer
 from .params import ArmParams
 from .preset import Preset
@@ -270,10 +271,10 @@ class SimEngine:
                 integrator_steps=self._steps_accepted,
                 rejected_steps=self._steps_rejected,
                 diagnostics=self._diagnostics,
-                control_mode="manual" if self._controller is None else self._controller.kind,
-                control_gains=self._gains,
-                target=self._target_now(),
-                control=None if self._controller is None else self._ctrl_row.copy(),
+                control_mode=self._control.mode,
+                control_gains=self._control.gains,
+                target=self._control.target_at(self._step * PHYSICS_DT),
+                control=None if self._control.controller is None else self._control.row.copy(),
             )
 
     @property
@@ -305,8 +306,8 @@ class SimEngine:
             "rejected_steps": self._steps_rejected,
             "status": self._failure or "ok",
             "live_inputs": describe(self._tau_inputs),
-            "controller": None if self._controller is None else self._controller.to_dict(),
-            "controlled": self._ever_controlled,
+            "controller": None if self._control.controller is None else self._control.controller.to_dict(),
+            "controlled": self._control.ever,
         }
 
     def trajectory(self) -> Trajectory:
@@ -314,7 +315,7 @@ class SimEngine:
         with self._lock:
             rows = self._recorder.latest()
             params = self._params_at(rows[0, SAMPLE_T]) if rows.shape[0] else self._params
-            return self._recorder.to_trajectory(params, self._info(), rows, controlled=self._ever_controlled)
+            return self._recorder.to_trajectory(params, self._info(), rows, controlled=self._control.ever)
 
     def export(self) -> tuple[Export, Iterator[np.ndarray]]:
         """The recording as an `Export` and an iterator of row chunks, for downloads.
@@ -331,7 +332,7 @@ class SimEngine:
             first, end = self._recorder.bounds()
             generation = self._recorder.generation
             t_first = self._recorder.row_at(first)[SAMPLE_T] if end > first else 0.0
-            columns = CONTROLLED_COLUMNS if self._ever_controlled else COLUMNS
+            columns = CONTROLLED_COLUMNS if self._control.ever else COLUMNS
             export = Export(self._params_at(t_first), self._info(), end - first, columns)
         width = len(columns)
 
@@ -361,19 +362,12 @@ class SimEngine:
         self._tau_sliders = preset.schedule(0.0)
         self._tau_inputs = tau_inputs(preset.tau_range, self._tau_sliders)
         self._preset_seq += 1
-        self._controller: Controller | None = None
-        self._gains = (CONTROL_OMEGA.default, CONTROL_ZETA.default)
+        self._control = LiveControl(self._control_vector)
         self._reset_state()
 
     def _reset_state(self) -> None:
         self._y = np.concatenate([self._preset.q0, self._preset.qd0]).astype(float)
-        if self._preset.controller is not None:  # a preset's own closed loop comes back on reset
-            self._set_controller(self._preset.controller)
-        elif self._controller is not None:
-            self._set_controller(self._controller)
-        self._ever_controlled = self._controller is not None
-        self._ctrl_row = np.full(layout.N_CONTROL_COLUMNS, np.nan)
-        self._last_tau = self._tau_sliders.copy()
+        self._control.reset(self._preset.controller, self._tau_sliders)
         self._step = 0
         self._partial_t: float | None = None  # [s] time of a state between two samples, if any
         self._failure = None
@@ -387,33 +381,9 @@ class SimEngine:
         self._record(np.array([0.0]), self._y[None, :], self._current_tau()[None, :], None)
         self._update_diagnostics(force=True)
 
-    def _set_controller(self, controller: Controller | None) -> None:
-        """Drive the arm by ``controller`` (None: the sliders); its reference starts afresh at the arm."""
-        self._controller = controller
-        self._cstate = new_state()
-        if controller is not None:
-            self._gains = (controller.omega, controller.zeta)
-            self._cvec = self._control_vector(controller)
-            self._ever_controlled = True
-
     def _control_vector(self, controller: Controller) -> np.ndarray:
         """The kernel's vector: posture the preset's initial pose, torque limits its slider ranges."""
         return control_vector(controller, self._params, self._preset.q0, self._preset.tau_range)
-
-    def _update_controller(self, controller: Controller) -> None:
-        """Change the running controller's target or gains; its reference carries on from where it is."""
-        self._controller = controller
-        self._gains = (controller.omega, controller.zeta)
-        self._cvec = self._control_vector(controller)
-
-    def _target_now(self) -> tuple[float, float] | None:
-        if self._controller is None:
-            return None
-        target = self._controller.target_at(self._step * PHYSICS_DT)
-        if target is None:  # a joint set point: its tip
-            x, z, _ = tip_pose(np.asarray(self._controller.q_target))
-            return (x, z)
-        return (float(target[0]), float(target[1]))
 
     def _params_at(self, t: float) -> ArmParams:
         """The parameters in effect at simulated time t (from the change log)."""
@@ -424,8 +394,8 @@ class SimEngine:
         return chosen
 
     def _current_tau(self) -> np.ndarray:
-        if self._controller is not None:
-            return self._last_tau.copy()
+        if self._control.controller is not None:
+            return self._control.last_tau.copy()
         if self._input_source == "schedule":
             return self._preset.schedule(self._step * PHYSICS_DT)
         return self._tau_sliders.copy()
@@ -469,8 +439,7 @@ class SimEngine:
                     raise InvalidCommandError(f"parameters not changed: {exc}") from None
                 self._params = params
                 self._pvec = params.to_vector()
-                if self._controller is not None:  # the gains follow the arm's mass matrix
-                    self._cvec = self._control_vector(self._controller)
+                self._control.arm_changed()
                 self._param_log.append((self._step * PHYSICS_DT, params))
                 self._event("params", changes=_plain(changes))
                 self._update_diagnostics(force=True)
@@ -481,18 +450,18 @@ class SimEngine:
                 self._input_source = source
                 self._event("input source", source=source)
             case SetControlMode(mode=mode):
-                self._apply_control_mode(mode)
+                if mode == "manual" and self._control.controller is not None:
+                    # The sliders take over the controller's last torques: the arm holds its pose.
+                    low, high = self._tau_bounds()
+                    self._tau_sliders[:] = np.clip(self._control.last_tau, low, high)
+                self._control.choose(mode, self._y[:6])
+                self._event("control mode", mode=mode)
             case SetTarget(x=x, z=z):
-                if self._controller is None:
+                if self._control.controller is None:
                     raise InvalidCommandError("no controller is running: choose a control mode first")
-                if self._controller.kind != "tip_impedance" and self._controller.q_target is not None:
-                    self._update_controller(self._controller.replace(q_target=None, target=(x, z)))
-                else:
-                    self._update_controller(self._controller.replace(target=(x, z), path=None))
+                self._control.move_target(x, z)
             case SetControlGains(omega=omega, zeta=zeta):
-                self._gains = (omega, zeta)
-                if self._controller is not None:
-                    self._update_controller(self._controller.replace(omega=omega, zeta=zeta))
+                self._control.set_gains(omega, zeta)
                 self._event("control gains", omega=omega, zeta=zeta)
             case Play():
                 if self._failure is not None:
@@ -520,22 +489,6 @@ class SimEngine:
                 self._load(preset)
             case _:
                 raise InvalidCommandError(f"unknown command {command!r}")
-
-    def _apply_control_mode(self, mode: str) -> None:
-        current = self._controller
-        if mode == "manual":
-            self._set_controller(None)
-            self._tau_sliders[:] = np.clip(self._last_tau, *self._tau_bounds())
-        elif current is None:
-            x, z, _ = tip_pose(self._y[:6])  # start where the tip is: switching on moves nothing
-            omega, zeta = self._gains
-            self._set_controller(make_controller(mode, target=(x, z), omega=omega, zeta=zeta))
-        elif mode == "tip_impedance" and current.q_target is not None:
-            x, z, _ = tip_pose(np.asarray(current.q_target))
-            self._set_controller(current.replace(kind=mode, q_target=None, target=(x, z)))
-        else:
-            self._set_controller(current.replace(kind=mode))
-        self._event("control mode", mode=mode)
 
     def _tau_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return (
@@ -611,7 +564,8 @@ class SimEngine:
             grid[0] = self._partial_t
         out_y = self._out_y[: n + 1]
         out_tau = self._out_tau[: n + 1]
-        out_ctrl = self._out_ctrl[: n + 1] if self._controller is not None else None
+        control = self._control
+        out_ctrl = self._out_ctrl[: n + 1] if control.controller is not None else None
         h_min = 1e-14 * max(1.0, grid[-1])
         started = time.perf_counter()
         if out_ctrl is None:
@@ -622,7 +576,7 @@ class SimEngine:
             )  # fmt: skip
         else:  # the controller at every sample, its torque held to the next (as `simulate` runs it)
             written, status = kc.controlled_advance(
-                kc.METHOD_DP54, self._y, grid, self._pvec, self._cvec, self._cstate, LIVE_RTOL, LIVE_ATOL,
+                kc.METHOD_DP54, self._y, grid, self._pvec, control.cvec, control.cstate, LIVE_RTOL, LIVE_ATOL,
                 self._step_size, h_min, _tick_step_budget(n), out_y, out_tau, out_ctrl, self._stats,
                 self._last,
             )  # fmt: skip
@@ -642,8 +596,8 @@ class SimEngine:
                 self._partial_t = float(self._last[0])
                 self._y = self._last[1:].copy()
             if out_ctrl is not None:
-                self._last_tau = out_tau[written - 1].copy()
-                self._ctrl_row = out_ctrl[written - 1].copy()
+                control.last_tau = out_tau[written - 1].copy()
+                control.row = out_ctrl[written - 1].copy()
             if keep:
                 self._record(
                     grid[keep], out_y[keep], out_tau[keep], None if out_ctrl is None else out_ctrl[keep]

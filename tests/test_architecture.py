@@ -32,7 +32,16 @@ LAYERS = (
     ("model", ("octarm_app.model", "octarm_app.checks")),
     ("simulate", ("octarm_app.simulate",)),
     ("io", ("octarm_app.io",)),
-    ("engine", ("octarm_app.recorder", "octarm_app.commands", "octarm_app.pacing", "octarm_app.engine")),
+    (
+        "engine",
+        (
+            "octarm_app.recorder",
+            "octarm_app.commands",
+            "octarm_app.pacing",
+            "octarm_app.live_control",
+            "octarm_app.engine",
+        ),
+    ),
     ("app", ("octarm_app.app",)),
     ("cli", ("octarm_app.cli", "octarm_app.__main__")),
     ("package", ("octarm_app",)),  # the root's public API may gather from every layer
