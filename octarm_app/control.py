@@ -276,6 +276,14 @@ def default_length_range(params: ArmParams, posture) -> tuple[float, float]:
     return max(0.5 * float(d.min()), 2.0 * params.min_length), 1.5 * float(d.max())
 
 
+def held_torque_table() -> tuple[np.ndarray, np.ndarray]:
+    """Scratch for `kernels.control.controlled_advance`: a schedule table and a read-only view of it."""
+    table = np.zeros((6, layout.N_COLS))
+    view = table.view()
+    view.setflags(write=False)
+    return table, view
+
+
 def new_state() -> np.ndarray:
     """A controller state (`layout.S_*`) that initialises itself on the first step."""
     return np.zeros(layout.S_SIZE)

@@ -58,7 +58,7 @@ from .commands import (
     Step,
     UpdateParams,
 )
-from .control import Controller, control_vector
+from .control import Controller, control_vector, held_torque_table
 from .inputs import CONTROL_OMEGA, CONTROL_ZETA, NumberInput, describe, tau_inputs
 from .io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS
 from .kernels import arm, layout
@@ -81,6 +81,7 @@ __all__ = [
     "Snapshot",
     "input_source_for",
     "warm_up",
+    "warm_up_controllers",
 ]
 __all__ += commands.__all__  # the command classes, re-exported: `engine.SetTau(...)` reads well
 
@@ -146,6 +147,7 @@ class Snapshot:
     control_gains: tuple[float, float] = (CONTROL_OMEGA.default, CONTROL_ZETA.default)  # omega, zeta
     target: tuple[float, float] | None = None  # [m] the tip target now (None: no controller)
     control: np.ndarray | None = None  # the controller's last row (`layout.CONTROL_COLUMNS`)
+    controllers_compiling: bool = False  # `warm_up_controllers` is running (a first start)
 
 
 @dataclass(frozen=True)
@@ -190,6 +192,7 @@ class SimEngine:
         self._out_y = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_STATE))
         self._out_tau = np.empty((MAX_STEPS_PER_TICK + 1, 6))
         self._out_ctrl = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_CONTROL_COLUMNS))
+        self._held, self._held_view = held_torque_table()
         self._stats = np.zeros(3, dtype=np.int64)
         self._last = np.empty(layout.N_STATE + 1)  # [t, y] of the integrator's last accepted step
         self._inputs_cache: tuple = (None, None, None)  # (key, schedule table, breakpoints)
@@ -275,6 +278,7 @@ class SimEngine:
                 control_gains=self._control.gains,
                 target=self._control.target_at(self._step * PHYSICS_DT),
                 control=None if self._control.controller is None else self._control.row.copy(),
+                controllers_compiling=CONTROLLERS_COMPILING.is_set(),
             )
 
     @property
@@ -450,6 +454,11 @@ class SimEngine:
                 self._input_source = source
                 self._event("input source", source=source)
             case SetControlMode(mode=mode):
+                if mode != "manual" and CONTROLLERS_COMPILING.is_set():
+                    raise InvalidCommandError(
+                        "the controllers are still being compiled (a first start only, 10-20 s); "
+                        "choose the mode again in a moment"
+                    )
                 if mode == "manual" and self._control.controller is not None:
                     # The sliders take over the controller's last torques: the arm holds its pose.
                     low, high = self._tau_bounds()
@@ -578,7 +587,7 @@ class SimEngine:
             written, status = kc.controlled_advance(
                 kc.METHOD_DP54, self._y, grid, self._pvec, control.cvec, control.cstate, LIVE_RTOL, LIVE_ATOL,
                 self._step_size, h_min, _tick_step_budget(n), out_y, out_tau, out_ctrl, self._stats,
-                self._last,
+                self._last, self._held, self._held_view,
             )  # fmt: skip
         elapsed = time.perf_counter() - started
         self._seconds_per_sample = 0.8 * self._seconds_per_sample + 0.2 * elapsed / max(written - 1, 1)
@@ -653,13 +662,29 @@ def _plain(changes) -> dict:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in dict(changes).items()}
 
 
-def warm_up(progress=None) -> None:
+# Set while `warm_up_controllers` runs: a first start compiles the controllers for ~10-20 s after the
+# arm is live, and choosing a law meanwhile is refused with a notice instead of stalling the engine.
+CONTROLLERS_COMPILING = threading.Event()
+
+
+def _warm_up_engine() -> SimEngine:
+    preset = Preset(
+        name="warm-up", description="", params=ArmParams(), q0=np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]),
+        qd0=np.zeros(6), t_end=0.01, dt=0.001, method="adaptive",
+        schedule=Schedule.constant([0.0, 0.0, 1e-3, 0.0, 0.0, 0.0]), tau_range=(1.0,) * 6, source="warm-up",
+    )  # fmt: skip
+    return SimEngine(preset, recorder_capacity=16)
+
+
+def warm_up(progress=None, controllers: bool = True) -> None:
     """Compile (or load from Numba's cache) what the engine and the app call.
 
     Runs one short tick of a real engine (schedule and slider inputs, a
     parameter change, the diagnostics) and draws one backbone, so the list of
     kernels cannot drift from what the live app uses. ``progress(fraction,
-    what)`` is called between the stages.
+    what)`` is called between the stages. With ``controllers=False`` the
+    closed loop is left to `warm_up_controllers` (the app runs it once the arm
+    is live).
     """
 
     def say(fraction: float, what: str) -> None:
@@ -667,23 +692,32 @@ def warm_up(progress=None) -> None:
             progress(fraction, what)
 
     say(0.0, "integrator")
-    preset = Preset(
-        name="warm-up", description="", params=ArmParams(), q0=np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]),
-        qd0=np.zeros(6), t_end=0.01, dt=0.001, method="adaptive",
-        schedule=Schedule.constant([0.0, 0.0, 1e-3, 0.0, 0.0, 0.0]), tau_range=(1.0,) * 6, source="warm-up",
-    )  # fmt: skip
-    engine = SimEngine(preset, recorder_capacity=16)
+    engine = _warm_up_engine()
     say(0.5, "engine tick")
     engine._apply(Step(2 * PHYSICS_DT))
     engine._apply(SetInputSource("schedule"))
     engine._apply(Step(2 * PHYSICS_DT))
-    say(0.6, "controllers")
-    engine._apply(SetControlMode("tip_impedance"))  # one kernel runs every law
-    engine._apply(SetTarget(0.7, 0.2))
-    engine._apply(Step(2 * PHYSICS_DT))
+    if controllers:
+        say(0.6, "controllers")
+        _run_a_controller(engine)
     engine._update_diagnostics(force=True)  # with q' != 0: the skew check's complex-step kernels too
     say(0.8, "drawing")
     q = engine.snapshot().q
     backbone(q, 8)
     section_samples(q, 4)
     say(1.0, "ready")
+
+
+def _run_a_controller(engine: SimEngine) -> None:
+    engine._control.choose("tip_impedance", engine._y[:6])  # one kernel runs every law
+    engine._apply(SetTarget(0.7, 0.2))
+    engine._apply(Step(2 * PHYSICS_DT))
+
+
+def warm_up_controllers() -> None:
+    """Compile (or load) the closed loop's kernels; `CONTROLLERS_COMPILING` is set meanwhile."""
+    CONTROLLERS_COMPILING.set()
+    try:
+        _run_a_controller(_warm_up_engine())
+    finally:
+        CONTROLLERS_COMPILING.clear()

@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .control import Controller, control_vector, new_state
+from .control import Controller, control_vector, held_torque_table, new_state
 from .kernels import control as kc
 from .kernels import integrators as ki
 from .kernels import layout
@@ -373,14 +373,16 @@ def _simulate_controlled(params, controller, y0, t_grid, method, rtol, atol, max
     step_io = np.array([min(1e-3 * (t_grid[-1] - t_grid[0]), t_grid[1] - t_grid[0])])
     code = kc.METHOD_RK4 if method == "rk4" else kc.METHOD_DP54
     chunk = PROGRESS_CHUNK if progress is not None else n - 1
+    held, held_view = held_torque_table()
     out_y[0] = y0
     written, status = 1, layout.STATUS_OK
     for a in range(0, n - 1, chunk):
         b = min(a + chunk, n - 1)
         h_min = 1e-14 * max(1.0, abs(t_grid[b]))
+        budget = max_steps - total[0] - total[1]
         got, status = kc.controlled_advance(
             code, out_y[a].copy(), t_grid[a : b + 1], pvec, cvec, cstate, rtol, atol, step_io, h_min,
-            max_steps - total[0] - total[1], out_y[a:], out_tau[a:], out_ctrl[a:], stats, last,
+            budget, out_y[a:], out_tau[a:], out_ctrl[a:], stats, last, held, held_view,
         )  # fmt: skip
         total += stats
         written = a + got

@@ -121,3 +121,21 @@ def test_gains_follow_and_preset_controller_returns_on_reset():
     snap = engine.snapshot()
     assert snap.control_mode == "tip_impedance" and snap.control_gains == (20.0, 1.0)
     np.testing.assert_allclose(snap.target, circle.at(0.0), atol=1e-12)
+
+
+def test_choosing_a_law_while_the_controllers_compile_is_a_notice():
+    """The app compiles the controllers after the arm is live; a law chosen meanwhile waits, with a notice."""
+    from octarm_app import engine as eng
+
+    engine = SimEngine(load_preset("octarm_interactive"))
+    eng.CONTROLLERS_COMPILING.set()
+    try:
+        with pytest.raises(InvalidCommandError, match="still being compiled"):
+            engine._apply(SetControlMode("joint_pd"))
+        assert engine.snapshot().control_mode == "manual"
+        assert engine.snapshot().controllers_compiling
+        engine._apply(SetControlMode("manual"))  # manual is always allowed
+    finally:
+        eng.CONTROLLERS_COMPILING.clear()
+    engine._apply(SetControlMode("joint_pd"))
+    assert engine.snapshot().control_mode == "joint_pd"

@@ -63,6 +63,8 @@ def format_status(snap: Snapshot) -> str:
 def format_control(snap: Snapshot) -> str:
     """One line for the Control folder: the law, the target, how far the tip is, and any warning."""
     if snap.target is None or snap.control is None:
+        if snap.controllers_compiling:
+            return "**Manual**: the torque sliders drive the arm. Compiling the controllers (first start)..."
         return "**Manual**: the torque sliders drive the arm. Choose a mode to control the tip."
     name = MODE_NAMES.get(snap.control_mode, snap.control_mode)
     x, z = snap.target

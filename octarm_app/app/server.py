@@ -230,7 +230,7 @@ class _StartupPanel:
         self.folder.remove()
 
 
-def _warm_up_in_background(panel: _StartupPanel, stop: threading.Event) -> float | None:
+def _warm_up_in_background(panel: _StartupPanel, stop: threading.Event, controllers: bool) -> float | None:
     """Compile or load the kernels in a thread while the page shows progress; seconds, or None if stopped."""
     start = time.monotonic()
     done = threading.Event()
@@ -238,7 +238,7 @@ def _warm_up_in_background(panel: _StartupPanel, stop: threading.Event) -> float
 
     def run() -> None:
         try:
-            eng.warm_up(progress=panel.progress)
+            eng.warm_up(progress=panel.progress, controllers=controllers)
         except BaseException as exc:  # re-raised in the serving thread
             failure.append(exc)
         finally:
@@ -307,13 +307,19 @@ def serve(
             flush=True,
         )
         panel = _StartupPanel(server)
-        seconds = _warm_up_in_background(panel, stop)
+        # The closed loop compiles after the arm is live, unless the preset starts with it.
+        with_controllers = loaded.controller is not None
+        seconds = _warm_up_in_background(panel, stop, with_controllers)
         if seconds is None:
             return
         panel.remove()
         engine = eng.SimEngine(loaded)
         app = ArmApp(server, engine, app_presets(loaded))
         engine.start()
+        if not with_controllers:
+            threading.Thread(
+                target=eng.warm_up_controllers, name="octarm-warm-up-controllers", daemon=True
+            ).start()
         if not paused:
             engine.post(eng.Play())
         print(

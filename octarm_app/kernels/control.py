@@ -400,7 +400,7 @@ METHOD_DP54 = 1
 @kernel
 def controlled_advance(
     method, y0, t_grid, pvec, cvec, cstate, rtol, atol, step_io, h_min, max_steps,
-    out_y, out_tau, out_ctrl, stats, last,
+    out_y, out_tau, out_ctrl, stats, last, held, held_view,
 ):  # fmt: skip
     """Integrate the closed loop over t_grid: the controller at each sample, its torque held to the next.
 
@@ -409,15 +409,21 @@ def controlled_advance(
     step_io). out_y (n, 12), out_tau (n, 6) and out_ctrl (n, `N_CONTROL_COLUMNS`)
     receive the samples; out_tau[i] is the torque held from t_grid[i] on.
     stats, last, h_min, max_steps (over the whole call): as for `dp54_advance`.
+    held (6, N_COLS) is scratch for the schedule table of the held torque, and
+    held_view a read-only view of it (`octarm_app.control.held_torque_table`):
+    the integrators are compiled for read-only tables (a `Schedule`'s), so
+    handing them the view reuses that machine code instead of compiling them
+    a second time (about 8 s on a first start).
     Returns (samples written, status).
     """
     n_out = t_grid.shape[0]
-    table = np.zeros((N_DOF, N_COLS))
     for j in range(N_DOF):
-        table[j, COL_CHANNEL] = j
-        table[j, COL_KIND] = KIND_CONSTANT
-        table[j, COL_START] = -np.inf
-        table[j, COL_END] = np.inf
+        for c in range(N_COLS):
+            held[j, c] = 0.0
+        held[j, COL_CHANNEL] = j
+        held[j, COL_KIND] = KIND_CONSTANT
+        held[j, COL_START] = -np.inf
+        held[j, COL_END] = np.inf
     no_breaks = np.empty(0)
     piece_y = np.empty((2, N_STATE))
     piece_tau = np.empty((2, N_DOF))
@@ -438,16 +444,16 @@ def controlled_advance(
         control_torque(t_grid[n], y, pvec, cvec, cstate, tau, out_ctrl[n])
         for j in range(N_DOF):
             out_tau[n, j] = tau[j]
-            table[j, COL_VALUE] = tau[j]
+            held[j, COL_VALUE] = tau[j]
         grid = t_grid[n : n + 2]
         if method == METHOD_RK4:
-            _, status = rk4_integrate(y, grid, pvec, table, piece_y, piece_tau)
+            _, status = rk4_integrate(y, grid, pvec, held_view, piece_y, piece_tau)
             stats[0] += 1
             stats[2] += 4
         else:
             budget = max_steps - stats[0] - stats[1]
             _, status = dp54_advance(
-                y, grid, no_breaks, pvec, table, rtol, atol, step_io, h_min, budget,
+                y, grid, no_breaks, pvec, held_view, rtol, atol, step_io, h_min, budget,
                 piece_y, piece_tau, piece_stats, last,
             )  # fmt: skip
             stats[0] += piece_stats[0]
