@@ -55,6 +55,9 @@ def plane_handle_centre(page, path) -> tuple[float, float]:
 
 def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
     page = open_app(browser, running_app)
+    # On a first start the app compiles the controllers after the arm is live (a notice refuses a
+    # law chosen meanwhile): wait for the Control folder to say they are ready.
+    page.wait_for_function("!document.body.innerText.includes('Compiling the controllers')", timeout=180_000)
     page.get_by_role("combobox", name="mode").click()
     page.get_by_role("option", name="tip impedance").click()
     page.wait_for_function(
@@ -76,13 +79,12 @@ def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
         time.sleep(0.05)
     page.mouse.up()
 
-    deadline = time.monotonic() + 10
-    target = shown_target(page)
-    while (target is None or np.hypot(target[0] - start[0], target[1] - start[1]) < 0.05) and (
-        time.monotonic() < deadline
-    ):
-        time.sleep(0.2)
-        target = shown_target(page)
+    # The target the engine settled on: the status line shows it once it stops changing.
+    deadline = time.monotonic() + 15
+    target, previous = shown_target(page), None
+    while (target is None or target != previous) and time.monotonic() < deadline:
+        time.sleep(0.8)
+        previous, target = target, shown_target(page)
     assert target is not None and np.hypot(target[0] - start[0], target[1] - start[1]) >= 0.05, (
         f"the drag did not move the target: {start} -> {target}"
     )

@@ -540,14 +540,15 @@ def test_forged_target_poses_never_reach_the_controller(app):
     """Gizmo poses from a browser: non-finite, out of range or malformed ones are dropped before viser
     stores or echoes them; a valid one off the plane or rotated is projected onto the plane."""
     with ViserClient(app.url) as hostile, ViserClient(app.url) as observer:
-        hostile.set_value(hostile.find("mode").uuid, "tip impedance")
-        assert observer.wait_for(lambda: "tip impedance" in _control_line(observer), 10.0), (
-            "choosing a mode did not start the controller"
-        )
+        deadline = time.monotonic() + STARTUP_SECONDS  # a first start compiles the controllers after the arm
+        while time.monotonic() < deadline and "tip impedance" not in _control_line(observer):
+            hostile.set_value(hostile.find("mode").uuid, "tip impedance")
+            observer.wait_for(lambda: "tip impedance" in _control_line(observer), 3.0)
+        assert "tip impedance" in _control_line(observer), "choosing a mode did not start the controller"
         hostile.send_message(
             vm.TransformControlsUpdateMessage(TARGET, wxyz=(0.9, 0.1, 0.3, 0.2), position=(0.6, 0.25, 0.2))
         )
-        assert observer.wait_for(lambda: "target (+0.600, +0.200)" in _control_line(observer), 10.0), (
+        assert observer.wait_for(lambda: "target (+0.6000, +0.2000)" in _control_line(observer), 10.0), (
             f"a valid drag did not move the target: {_control_line(observer)!r}"
         )
         assert observer.wait_for(
@@ -569,7 +570,7 @@ def test_forged_target_poses_never_reach_the_controller(app):
             vm.TransformControlsUpdateMessage("/arm/backbone", wxyz=(1.0, 0.0, 0.0, 0.0), position=(9, 9, 9))
         )
         time.sleep(1.5)
-        assert "target (+0.600, +0.200)" in _control_line(observer), _control_line(observer)
+        assert "target (+0.6000, +0.2000)" in _control_line(observer), _control_line(observer)
         with observer.lock:
             shown = list(observer.positions.get(TARGET, []))
         for position in shown:

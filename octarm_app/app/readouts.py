@@ -68,7 +68,7 @@ def format_control(snap: Snapshot) -> str:
         return "**Manual**: the torque sliders drive the arm. Choose a mode to control the tip."
     name = MODE_NAMES.get(snap.control_mode, snap.control_mode)
     x, z = snap.target
-    line = f"**{name}**: target ({x:+.3f}, {z:+.3f}) m"
+    line = f"**{name}**: target ({x:+.4f}, {z:+.4f}) m"
     error = float(snap.control[K_TIP_ERROR])
     if math.isfinite(error):
         line += f", tip error {1e3 * error:.2f} mm"
