@@ -1,4 +1,4 @@
-"""The Numba options of every kernel, declared once: ``@kernel`` (and ``@fastmath_kernel``).
+"""The Numba options of every kernel, declared once: ``@kernel``, ``@fastmath_kernel``, ``@parallel_kernel``.
 
 ``nogil=True`` is required: the browser app integrates in a thread beside
 viser's web server, and a kernel that held the GIL would starve the server
@@ -46,3 +46,5 @@ FASTMATH = frozenset({"contract", "reassoc"})
 # The options are spelled out in both calls: numba's type annotations of njit match keywords only.
 kernel = njit(cache=True, nogil=True)
 fastmath_kernel = njit(cache=True, nogil=True, fastmath=set(FASTMATH))
+# A kernel whose ``prange`` loops run on Numba's thread pool (`kernels.batch`, the sweeps).
+parallel_kernel = njit(cache=True, nogil=True, parallel=True)
