@@ -77,6 +77,7 @@ __all__ = [
     "load_preset",
     "parse_preset",
     "preset_dir",
+    "preset_from_raw",
     "preset_names",
 ]
 
@@ -208,10 +209,11 @@ def _alternatives(values: tuple) -> str:
     return shown[0] if len(shown) == 1 else f"{', '.join(shown[:-1])} or {shown[-1]}"
 
 
-def _allowed(path: KeyPath) -> str:
+def _allowed(path: KeyPath, schema: mi.Type | None = None) -> str:
     """What the key at ``path`` allows: its description, with a Literal's values or a table's keys;
-    else the nearest description above it (an array's for its entries)."""
-    chain: list[mi.Type | None] = [_SCHEMA]
+    else the nearest description above it (an array's for its entries). ``schema``: a file's
+    document type, by default a preset's."""
+    chain: list[mi.Type | None] = [_SCHEMA if schema is None else schema]
     for key in path:
         chain.append(_child(chain[-1], key))
     tp, description, _ = _unwrap(chain[-1])
@@ -297,13 +299,14 @@ def _value_at(raw: Any, path: KeyPath) -> Any:
 
 
 class _Context:
-    """Builds PresetErrors that name the file."""
+    """Builds PresetErrors that name the file; ``schema`` is its document type (a preset's by default)."""
 
-    def __init__(self, source: str):
+    def __init__(self, source: str, schema: mi.Type | None = None):
         self.source = source
+        self.schema = _SCHEMA if schema is None else schema
 
     def error(self, path: KeyPath, reason: str, allowed: str | None = None) -> PresetError:
-        allowed = _allowed(path) if allowed is None else allowed
+        allowed = _allowed(path, self.schema) if allowed is None else allowed
         where = f"{self.source}: {_format(path)}" if path else self.source
         text = f"{where}: {reason}"
         if allowed:
@@ -350,7 +353,7 @@ def _decode_error(ctx: _Context, exc: msgspec.ValidationError, raw: dict) -> Pre
         if isinstance(cause, FieldError):
             path += (cause.field,)
         return ctx.error(path, str(cause))
-    info = _SCHEMA
+    info = ctx.schema
     for key in path:
         info = _child(info, key)
     try:
@@ -438,6 +441,17 @@ def parse_preset(text: str, source: str, name: str) -> Preset:
         raw = tomllib.loads(text)
     except ValueError as exc:  # TOMLDecodeError, or an integer too long to convert
         raise ctx.error((), f"not valid TOML: {exc}", "") from None
+    return preset_from_raw(raw, source, name)
+
+
+def preset_from_raw(raw: dict, source: str, name: str) -> Preset:
+    """A `Preset` from a preset file's parsed TOML document (a dict; it is not modified).
+
+    Checked as `parse_preset` checks a file's text (sweeps edit a base preset's
+    document and check each run's through here); ``source`` names it in
+    error messages.
+    """
+    ctx = _Context(source)
     _check_raw(ctx, raw, _SCHEMA)
     try:
         doc = msgspec.convert(raw, _Document)
