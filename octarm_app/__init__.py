@@ -6,6 +6,8 @@ in MODEL.md (see docs/model.md). Kernels are Numba-compiled; the browser app
 (``octarm-app``) runs them live.
 """
 
+from typing import TYPE_CHECKING
+
 from ._version import __version__
 from .io.presets import load_preset
 from .io.trajectory_csv import write_trajectory
@@ -25,6 +27,19 @@ from .preset import Preset
 from .schedule import Schedule, Segment
 from .simulate import simulate, simulate_preset
 from .trajectory import SimulationError, Trajectory
+
+if TYPE_CHECKING:
+    from .sweeps import sweep
+
+
+def __getattr__(name: str):
+    """``octarm_app.sweep`` (`octarm_app.sweeps.sweep`), loaded on first use: it needs pyarrow."""
+    if name == "sweep":
+        from .sweeps import sweep  # deferred: pyarrow takes 0.2 s to load, the app does not need it
+
+        return sweep
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "MIN_SECTION_LENGTH",
@@ -46,6 +61,7 @@ __all__ = [
     "mass_matrix_derivatives",
     "simulate",
     "simulate_preset",
+    "sweep",
     "tip_pose",
     "write_trajectory",
 ]

@@ -6,6 +6,7 @@
     octarm-app simulate PRESET_OR_PATH -o out.csv [--t-end T] [--dt DT] [--method M]
     octarm-app check PRESET_OR_PATH [--t-end T] [--dt DT] [--method M]
     octarm-app verify OUT.csv                            check a CSV against its .json sidecar
+    octarm-app sweep SWEEP_OR_PATH -o OUT_DIR [--workers N] [--scheduler ADDRESS] [--method M]
 
 Exit codes: 0 success, 1 a simulation stopped early, a check failed or a CSV
 does not match its sidecar, 2 bad input (unknown preset, bad preset file, bad
@@ -13,7 +14,9 @@ option), 130 interrupted by SIGINT (Ctrl-C), 143 stopped by SIGTERM (e.g.
 ``kill``, ``docker stop``). `simulate` and `check` handle both signals the same
 way: the run stops between chunks, no partial CSV is left, a one-line message
 says so. A signal that arrives while the files are being written is held back
-until they are complete (the exit code still says it came).
+until they are complete (the exit code still says it came). `sweep` stops on
+either signal with the chunks completed so far in OUT_DIR (each written
+atomically); the same command resumes it.
 """
 
 from __future__ import annotations
@@ -78,6 +81,16 @@ def _positive(text: str) -> float:
     if not (math.isfinite(x) and x > 0):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return x
+
+
+def _count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
 
 
 def _add_serve_options(p: argparse.ArgumentParser, suppress: bool) -> None:
@@ -174,6 +187,29 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("csv", type=Path, metavar="OUT.csv", help="the CSV file (.csv or .csv.gz)")
+
+    p = sub.add_parser(
+        "sweep",
+        help="run a sweep file: many runs of a preset with some of its numbers varied",
+        description=(
+            "Run a sweep file (docs/sweeps.md) into OUT_DIR: summary.parquet (one row per run), "
+            "manifest.json, and trajectories/ if the file asks for them. Chunks are written as they "
+            "complete; rerunning the same command into the same OUT_DIR runs only the missing ones."
+        ),
+    )
+    p.add_argument("spec", metavar="SWEEP_OR_PATH", help="a shipped sweep's name or a sweep .toml file")
+    p.add_argument("-o", "--output", required=True, type=Path, metavar="OUT_DIR", help="output folder")
+    p.add_argument(
+        "--workers", type=_count, help="cores to use, or LocalCluster workers (default: all cores)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on a Dask cluster: its scheduler's address (tcp://HOST:8786), or 'local' for a "
+        "LocalCluster started for this sweep (needs octarm_app[dask])",
+    )
+    p.add_argument("--method", choices=METHODS, help="integrator of every run (default: the base preset's)")
+    p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
     return parser
 
 
@@ -301,6 +337,22 @@ def cmd_presets(args: argparse.Namespace) -> int:
         if args.paths:
             line += f"  [{preset_dir() / (p.name + '.toml')}]"
         print(line)
+    from .sweeps import SweepError, load_sweep, sweep_dir, sweep_names  # deferred: pyarrow loads in 0.2 s
+
+    sweeps = []
+    for name in sweep_names():
+        try:
+            sweeps.append(load_sweep(name))
+        except SweepError as exc:
+            raise UsageError(str(exc)) from None
+    if sweeps:
+        print("\nSweeps (octarm-app sweep NAME -o OUT_DIR):")
+        width = max(len(s.name) for s in sweeps)
+        for s in sweeps:
+            line = f"{s.name:<{width}}  {s.description} ({s.n_runs:,} runs of {s.base.name})"
+            if args.paths:
+                line += f"  [{sweep_dir() / (s.name + '.toml')}]"
+            print(line)
     return EXIT_OK
 
 
@@ -392,15 +444,50 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweeps import ResumeError, SweepError, load_sweep, run_sweep  # deferred: only `sweep` needs pyarrow
+
+    try:
+        spec = load_sweep(args.spec)
+    except SweepError as exc:
+        raise UsageError(str(exc)) from None
+    out: Path = args.output
+    try:
+        table = run_sweep(
+            spec,
+            out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            method=args.method,
+            progress=not args.no_progress,
+        )
+    except ResumeError as exc:
+        raise UsageError(str(exc)) from None
+    except ImportError as exc:  # --scheduler without dask installed
+        raise UsageError(str(exc)) from None
+    except (OSError, TimeoutError) as exc:
+        _error(f"{out}: {exc}" if isinstance(exc, OSError) and exc.filename else str(exc))
+        return EXIT_FAIL
+    status = table.column("status").to_pylist()
+    ok = sum(s == "ok" for s in status)
+    invalid = sum(s.startswith("invalid: ") for s in status)
+    print(
+        f"wrote {out / 'summary.parquet'}: {len(status):,} runs, {ok:,} ok, "
+        f"{len(status) - ok - invalid:,} stopped early, {invalid:,} refused"
+    )
+    return EXIT_OK
+
+
 COMMANDS = {
     "serve": cmd_serve,
     "presets": cmd_presets,
     "simulate": cmd_simulate,
     "check": cmd_check,
     "verify": cmd_verify,
+    "sweep": cmd_sweep,
 }
 # Commands during which SIGTERM is handled like Ctrl-C (`serve` handles it itself).
-SIGTERM_AS_INTERRUPT = ("simulate", "check")
+SIGTERM_AS_INTERRUPT = ("simulate", "check", "sweep")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -422,6 +509,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         how = "terminated" if isinstance(exc, Terminated) else "interrupted"
         if args.command == "simulate":
             print(f"{PROG}: {how}; no CSV written", file=sys.stderr)
+        elif args.command == "sweep":
+            print(
+                f"{PROG}: {how}; the completed chunks are kept in {args.output}: "
+                "run the same command again to resume",
+                file=sys.stderr,
+            )
         else:
             print(f"{PROG}: {how}", file=sys.stderr)
         return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED

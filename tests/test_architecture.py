@@ -1,4 +1,5 @@
-"""The package's imports run one way: kernels -> data -> model -> simulate -> io -> engine -> app -> cli.
+"""The package's imports run one way: kernels -> data -> model -> simulate -> io -> sweeps -> engine -> app
+-> cli.
 
 Read from the source with `ast` (nothing is imported): every import of a
 module of the package must point to a layer at or below its own, the runtime
@@ -31,6 +32,7 @@ LAYERS = (
     ("model", ("octarm_app.model", "octarm_app.checks")),
     ("simulate", ("octarm_app.simulate",)),
     ("io", ("octarm_app.io",)),
+    ("sweeps", ("octarm_app.sweeps",)),
     ("engine", ("octarm_app.recorder", "octarm_app.commands", "octarm_app.pacing", "octarm_app.engine")),
     ("app", ("octarm_app.app",)),
     ("cli", ("octarm_app.cli", "octarm_app.__main__")),
@@ -158,7 +160,11 @@ def test_imports_run_one_way_without_cycles():
     graph = {m: {_known(t, modules) for t in ts} - {m} for m, ts in edges.items()}
     against = against_layers(graph)
     cycles = find_cycles(graph)
-    ui = [f"{m} imports {t}" for m, t in external if t.split(".")[0] in UI_ONLY and layer_of(m) != 6]
+    ui = [
+        f"{m} imports {t}"
+        for m, t in external
+        if t.split(".")[0] in UI_ONLY and LAYERS[layer_of(m)][0] != "app"
+    ]
     print("\nimport graph (module [layer] -> package modules it imports):")
     for m in sorted(graph, key=lambda m: (layer_of(m), m)):
         print(f"  {m} [{LAYERS[layer_of(m)][0]}] -> {', '.join(sorted(graph[m])) or '-'}")

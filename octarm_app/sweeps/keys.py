@@ -1,0 +1,189 @@
+"""Key paths of a preset's TOML document (``params.mass``, ``inputs.tau3[0].value``) and where they land.
+
+A swept key must name a numeric leaf of the base preset: one its file holds,
+or one the preset schema (`octarm_app.io.presets`) allows with a default (a
+``[params]`` field absent from the file). The schema is read, not copied: a
+table a later version adds to presets (e.g. ``[controller]``) is sweepable
+as soon as the schema has it.
+
+Each key also gets a `Target`: where its value lands in what the kernels
+take. The fast path (`octarm_app.sweeps.plan`) writes a run's values straight
+into its parameter vector, initial state or schedule table; every other key
+(``run.*``, ``sliders.*``, a segment's ``start``/``end``/``rise``, tables the
+fast path does not know) is "generic": the run's document is edited and read
+through `io.presets.preset_from_raw`.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import msgspec
+import msgspec.inspect as mi
+
+from ..io.presets import _SCHEMA, KeyPath, _child, _Context, _fields, _format, _unwrap
+from ..kernels import layout
+
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*")
+
+# ArmParams fields -> first slot in the parameter vector (`kernels.layout`).
+PARAM_SLOTS = {
+    "mass": layout.P_MASS,
+    "radius": layout.P_RADIUS,
+    "section_masses": layout.P_SECTION_MASS,
+    "stiffness": layout.P_STIFFNESS,
+    "rest_pose": layout.P_REST,
+    "damping": layout.P_DAMPING,
+    "gravity": layout.P_GRAVITY,
+    "min_length": layout.P_MIN_LENGTH,
+}
+# Segment fields the fast path writes into the schedule table; start, end and rise move
+# breakpoints or are checked against each other, so they take the generic path.
+SEGMENT_COLUMNS = {
+    "value": layout.COL_VALUE,
+    "end_value": layout.COL_END_VALUE,
+    "amplitude": layout.COL_AMPLITUDE,
+    "frequency": layout.COL_FREQUENCY,
+    "phase": layout.COL_PHASE,
+}
+
+TargetKind = Literal["param", "state", "table", "generic"]
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where a key's value lands.
+
+    kind: "param" (``slot`` in the parameter vector), "state" (``slot`` in
+    y0 = [q0, qd0]), "table" (``row``, ``slot`` = column of the schedule
+    table), or "generic" (the run's document is edited and parsed).
+    """
+
+    kind: TargetKind
+    slot: int = -1
+    row: int = -1
+
+
+@dataclass(frozen=True)
+class Key:
+    """A resolved key: its text, path, leaf type (for the bounds) and target."""
+
+    text: str
+    path: KeyPath
+    leaf: Any  # msgspec.inspect.Type of the value
+    target: Target
+
+
+def parse_path(text: str) -> KeyPath | None:
+    """'inputs.tau3[0].value' -> ('inputs', 'tau3', 0, 'value'); None if it is not a key path."""
+    if not _KEY.fullmatch(text):
+        return None
+    path: list[str | int] = []
+    for part in text.split("."):
+        name, *indices = part.split("[")
+        path.append(name)
+        path.extend(int(i.rstrip("]")) for i in indices)
+    return tuple(path)
+
+
+def _schema_default(field: mi.Field) -> Any:
+    if field.default is not msgspec.NODEFAULT:
+        return msgspec.to_builtins(field.default)
+    if field.default_factory is not msgspec.NODEFAULT:
+        return msgspec.to_builtins(field.default_factory())
+    return None
+
+
+def materialize(raw: dict, path: KeyPath) -> Any:
+    """The value at ``path`` of a preset document, with schema defaults where the document has none.
+
+    Raises LookupError with the reason when there is no such value.
+    """
+    node: Any = raw
+    info: mi.Type | None = _SCHEMA
+    for depth, key in enumerate(path):
+        here = _format(path[:depth]) or "the document"
+        if isinstance(key, str):
+            fields = _fields(info)
+            if not isinstance(node, dict) or fields is None:
+                raise LookupError(f"{here} is not a table")
+            if key not in fields:
+                raise LookupError(f"unknown key (allowed: keys {', '.join(fields)})")
+            if key in node:
+                node = node[key]
+            else:
+                node = _schema_default(fields[key])
+                if node is None:
+                    raise LookupError(
+                        f"the base preset has no {_format(path[: depth + 1])} and it has no default"
+                    )
+        else:
+            if not isinstance(node, list):
+                raise LookupError(f"{here} is not an array")
+            if key >= len(node):
+                raise LookupError(f"{here} has {len(node)} entries (indices 0..{len(node) - 1})")
+            node = node[key]
+        info = _child(info, key)
+    return node
+
+
+def set_value(raw: dict, path: KeyPath, value: float) -> None:
+    """Set ``path`` of a preset document in place, filling absent tables and arrays from the schema."""
+    node: Any = raw
+    for depth, key in enumerate(path[:-1]):
+        if isinstance(key, str) and key not in node:
+            node[key] = copy.deepcopy(materialize(raw, path[: depth + 1]))
+        node = node[key]
+    node[path[-1]] = value
+
+
+def _target(raw: dict, path: KeyPath) -> Target:
+    if len(path) == 3 and path[0] == "params" and path[1] in PARAM_SLOTS and isinstance(path[2], int):
+        return Target("param", PARAM_SLOTS[path[1]] + path[2])
+    if len(path) == 2 and path[0] == "params" and path[1] in PARAM_SLOTS:
+        return Target("param", PARAM_SLOTS[path[1]])
+    if len(path) == 3 and path[0] == "initial" and path[1] in ("q0", "qd0") and isinstance(path[2], int):
+        return Target("state", path[2] + (0 if path[1] == "q0" else layout.N_DOF))
+    if (
+        len(path) == 4
+        and path[0] == "inputs"
+        and path[1] in layout.CHANNEL_NAMES
+        and isinstance(path[2], int)
+        and path[3] in SEGMENT_COLUMNS
+    ):
+        channel = layout.CHANNEL_NAMES.index(str(path[1]))
+        inputs = raw.get("inputs", {})
+        before = sum(len(inputs.get(name, ())) for name in layout.CHANNEL_NAMES[:channel])
+        return Target("table", SEGMENT_COLUMNS[str(path[3])], before + path[2])
+    return Target("generic")
+
+
+def resolve(ctx: _Context, where: KeyPath, text: str, raw: dict) -> Key:
+    """The `Key` for ``text`` in a base preset's document ``raw``; ``where`` is the spec's key path
+    (for the error, which names the sweep file through ``ctx``)."""
+    path = parse_path(text)
+    if path is None:
+        raise ctx.error(
+            where, f"{text!r} is not a key path", "e.g. params.mass, initial.q0[2], inputs.tau3[0].value"
+        )
+    try:
+        value = materialize(raw, path)
+    except LookupError as exc:
+        raise ctx.error(where, f"{text}: {exc}", "a numeric key of the base preset") from None
+    info: mi.Type | None = _SCHEMA
+    for key in path:
+        info = _child(info, key)
+    leaf = _unwrap(info)[0]
+    if (
+        not isinstance(leaf, (mi.FloatType, mi.IntType))
+        or isinstance(value, bool)
+        or not isinstance(value, (int, float))
+    ):
+        shown = (
+            "a table" if isinstance(value, dict) else "an array" if isinstance(value, list) else repr(value)
+        )
+        raise ctx.error(where, f"{text} is not a number in the base preset (it is {shown})", "a numeric key")
+    return Key(text, path, leaf, _target(raw, path))
