@@ -22,8 +22,9 @@ from octarm_app import cli
 from octarm_app.io.presets import DEFAULT_PRESET, load_preset, preset_dir, preset_names
 from octarm_app.io.trajectory_csv import COLUMNS, read_trajectory_csv, trajectory_table
 from octarm_app.simulate import simulate_preset
+from octarm_app.sweeps import sweep_names
 
-SUBCOMMANDS = ("serve", "presets", "simulate", "check", "verify")
+SUBCOMMANDS = ("serve", "presets", "simulate", "check", "verify", "sweep")
 
 
 def command() -> list[str]:
@@ -73,8 +74,11 @@ def test_version(capsys):
 
 def test_presets_lists_each_with_its_description(capsys):
     assert cli.main(["presets"]) == 0
-    lines = capsys.readouterr().out.splitlines()
+    presets, sweeps = capsys.readouterr().out.split("\n\n")
+    lines = presets.splitlines()
     assert len(lines) == len(preset_names())
+    assert sweeps.splitlines()[0].startswith("Sweeps")
+    assert [line.split()[0] for line in sweeps.splitlines()[1:]] == sweep_names()
     for line, name in zip(lines, preset_names()):
         assert line.split()[0] == name
         assert load_preset(name).description in line

@@ -17,7 +17,7 @@ arguments, to the bit:
   all twelve entries and the inputs at all 5001 samples of a 5 s run would
   more than double its cost (0.33 instead of 0.14 ms).
 
-tests/test_sweep_kernels.py checks both against `simulate`, byte for byte.
+tests/test_sweep_runs.py checks both against single `simulate` runs, bit for bit.
 """
 
 import math

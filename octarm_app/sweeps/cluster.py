@@ -21,15 +21,18 @@ except ImportError as exc:  # pragma: no cover - the default install has no dask
         f"running a sweep on Dask needs dask.distributed: pip install 'octarm_app[dask]' ({exc})"
     ) from exc
 
-from .local import Task
+from .local import ChunkRunner, Task
 from .plan import ChunkResult, Plan, run_chunk
 
 RETRIES = 3  # a chunk's task is retried this many times (besides the scheduler's own reruns)
 
 
-def run_on_dask(plan: Plan, tasks: list[Task], scheduler: str, workers: int) -> Iterator[ChunkResult]:
+def run_on_dask(
+    plan: Plan, tasks: list[Task], scheduler: str, workers: int, run: ChunkRunner = run_chunk
+) -> Iterator[ChunkResult]:
     """Run the tasks on the cluster at ``scheduler`` ("local": a LocalCluster of ``workers``
-    single-threaded processes); yields each chunk's result as it completes."""
+    single-threaded processes); yields each chunk's result as it completes. ``run``: the
+    function of each task (the tests give one that kills its worker once)."""
     cluster = None
     if scheduler == "local":
         cluster = distributed.LocalCluster(
@@ -45,7 +48,7 @@ def run_on_dask(plan: Plan, tasks: list[Task], scheduler: str, workers: int) -> 
         plan_future = client.scatter(plan, broadcast=True, hash=False)
         futures = [
             client.submit(
-                run_chunk,
+                run,
                 plan_future,
                 chunk,
                 start,
@@ -55,7 +58,7 @@ def run_on_dask(plan: Plan, tasks: list[Task], scheduler: str, workers: int) -> 
             )
             for chunk, start, values in tasks
         ]
-        for future in distributed.as_completed(futures):
+        for future in distributed.as_completed(futures, loop=client.loop):
             result = future.result()
             future.release()
             yield result

@@ -89,11 +89,21 @@ def parse_path(text: str) -> KeyPath | None:
     return tuple(path)
 
 
+def plain(value: Any) -> Any:
+    """A value as a TOML document (or JSON) holds it: tables as dicts, arrays as lists."""
+    value = msgspec.to_builtins(value)
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    return value
+
+
 def _schema_default(field: mi.Field) -> Any:
     if field.default is not msgspec.NODEFAULT:
-        return msgspec.to_builtins(field.default)
+        return plain(field.default)
     if field.default_factory is not msgspec.NODEFAULT:
-        return msgspec.to_builtins(field.default_factory())
+        return plain(field.default_factory())
     return None
 
 
@@ -121,7 +131,7 @@ def materialize(raw: dict, path: KeyPath) -> Any:
                         f"the base preset has no {_format(path[: depth + 1])} and it has no default"
                     )
         else:
-            if not isinstance(node, list):
+            if not isinstance(node, (list, tuple)):
                 raise LookupError(f"{here} is not an array")
             if key >= len(node):
                 raise LookupError(f"{here} has {len(node)} entries (indices 0..{len(node) - 1})")

@@ -2,14 +2,17 @@
 
 Three strategies, all over the same `plan.run_chunk`:
 
-- "threads" (the default): a thread pool of ``workers`` threads, each
-  running whole chunks; the batch kernel releases the GIL (``nogil``), so
-  the threads run on all cores, with no process to start and nothing to pickle;
+- "threads" (the default for the fast path): a thread pool of ``workers``
+  threads, each running whole chunks; the batch kernel releases the GIL
+  (``nogil``), so the threads run on all cores, with no process to start and
+  nothing to pickle;
 - "prange": one chunk at a time, its runs spread over Numba's threads
   (`kernels.batch.run_batch_parallel`);
-- "processes": a `concurrent.futures.ProcessPoolExecutor` (forkserver, spawn
-  where that is missing) over chunks; a chunk whose worker process died is
-  submitted again (to a new pool) up to `RETRIES` times.
+- "processes" (the default for the generic path, whose per-run Python work
+  holds the GIL): a `concurrent.futures.ProcessPoolExecutor` (forkserver,
+  spawn where that is missing) over chunks; a chunk whose worker process died
+  is submitted again (to a new pool) up to `RETRIES` times. Workers load the
+  kernels from Numba's cache (cache=True), they do not compile them.
 
 benchmarks/README.md ("Sweeps") has the measurements behind the default.
 Results do not depend on the strategy: each run is computed by the same
@@ -20,7 +23,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Literal
@@ -35,6 +38,7 @@ DEFAULT_STRATEGY: Strategy = "threads"
 RETRIES = 3  # times a chunk is resubmitted after its worker process died
 
 Task = tuple[int, int, np.ndarray]  # (chunk, first run, values (n, n_keys))
+ChunkRunner = Callable[[Plan, int, int, np.ndarray], ChunkResult]  # `plan.run_chunk`
 
 
 def usable_cores() -> int:
@@ -77,14 +81,14 @@ def _context():
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
-def _processes(plan: Plan, tasks: list[Task], workers: int) -> Iterator[ChunkResult]:
+def _processes(plan: Plan, tasks: list[Task], workers: int, run: ChunkRunner) -> Iterator[ChunkResult]:
     left = {task[0]: task for task in tasks}
     tries = dict.fromkeys(left, 0)
     while left:
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
         broken = False
         try:
-            futures: dict[Future, int] = {pool.submit(run_chunk, plan, *task): c for c, task in left.items()}
+            futures: dict[Future, int] = {pool.submit(run, plan, *task): c for c, task in left.items()}
             pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -108,12 +112,22 @@ def _processes(plan: Plan, tasks: list[Task], workers: int) -> Iterator[ChunkRes
             pool.shutdown(wait=not broken, cancel_futures=True)
 
 
-def run_local(plan: Plan, tasks: list[Task], workers: int, strategy: Strategy = DEFAULT_STRATEGY):
-    """Run the tasks on this machine with ``workers`` cores; yields each chunk's result as it completes."""
+def run_local(
+    plan: Plan,
+    tasks: list[Task],
+    workers: int,
+    strategy: Strategy = DEFAULT_STRATEGY,
+    run: ChunkRunner = run_chunk,
+):
+    """Run the tasks on this machine with ``workers`` cores; yields each chunk's result as it completes.
+
+    ``run`` is the function each chunk runs in a worker process ("processes" only; the tests
+    give one that kills its process once, to show that the chunk runs again).
+    """
     if strategy == "threads":
         return _threads(plan, tasks, workers)
     if strategy == "prange":
         return _prange(plan, tasks, workers)
     if strategy == "processes":
-        return _processes(plan, tasks, workers)
+        return _processes(plan, tasks, workers, run)
     raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")

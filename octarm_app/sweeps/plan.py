@@ -186,7 +186,9 @@ def _check_fast(plan: Plan, values: np.ndarray, pvecs: np.ndarray, y0s: np.ndarr
         x = values[:, j]
         mark(
             _bounds_problem(key.leaf, x),
-            lambda r, key=key, x=x: str(ctx.error(key.path, f"expected {_what(key.leaf)}, got {x[r]!r}")),
+            lambda r, key=key, x=x: str(
+                ctx.error(key.path, f"expected {_what(key.leaf)}, got {float(x[r])!r}")
+            ),
         )
     swept = {k.path[:2] for k in plan.keys}
     min_length = pvecs[:, layout.P_MIN_LENGTH]

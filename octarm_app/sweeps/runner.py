@@ -126,15 +126,21 @@ def run_sweep(
     scheduler: str | None = None,
     method: Method | None = None,
     progress: bool = False,
-    strategy: Strategy = DEFAULT_STRATEGY,
+    strategy: Strategy | None = None,
 ) -> pa.Table:
-    """Run a sweep; returns its summary as a pyarrow Table sorted by run (see `sweep`)."""
+    """Run a sweep; returns its summary as a pyarrow Table sorted by run (see `sweep`).
+
+    ``strategy``: how to use this machine's cores (`local`); None (default):
+    "threads" for the fast path, "processes" for the generic one.
+    """
     if method is not None and method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     method = method or spec.base.method
     plan = Plan.build(spec.keys, spec.base, spec.base_raw, method, spec.trajectory_every)
+    if strategy is None:
+        strategy = DEFAULT_STRATEGY if plan.fast else "processes"
     n_runs = spec.n_runs
     size = chunk_size(plan)
     n_chunks = math.ceil(n_runs / size)

@@ -63,7 +63,7 @@ from ..io.presets import (
 )
 from ..kernels.layout import Method
 from ..preset import Preset
-from .keys import Key, resolve
+from .keys import Key, plain, resolve
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -304,7 +304,7 @@ def parse_sweep(text: str, source: str, name: str, folder: Path | None = None) -
         source=source,
         name=name,
         description=description,
-        document=msgspec.to_builtins(doc),
+        document=plain(doc),
         base=preset,
         base_raw=base_raw,
         base_sha256=sha,
