@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -76,6 +77,11 @@ def _prange(plan: Plan, tasks: list[Task], workers: int) -> Iterator[ChunkResult
         numba.set_num_threads(previous)
 
 
+def _ignore_sigint() -> None:
+    """Worker processes leave Ctrl-C to the parent, which stops the pool between chunks."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _context():
     methods = multiprocessing.get_all_start_methods()
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
@@ -85,7 +91,7 @@ def _processes(plan: Plan, tasks: list[Task], workers: int, run: ChunkRunner) ->
     left = {task[0]: task for task in tasks}
     tries = dict.fromkeys(left, 0)
     while left:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_ignore_sigint)
         broken = False
         try:
             futures: dict[Future, int] = {pool.submit(run, plan, *task): c for c, task in left.items()}

@@ -75,9 +75,11 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
     return out
 
 
-def _prepare(out: Path, identity: dict) -> None:
-    """Check that ``out`` is empty, new, or holds this same sweep's results."""
+def _prepare(out: Path, identity: dict) -> list:
+    """Check that ``out`` is empty, new, or holds this same sweep's results; returns the
+    executions its manifest records."""
     manifest = out / results.MANIFEST
+    executions: list = []
     if manifest.is_file():
         try:
             old = msgspec.json.decode(manifest.read_bytes())
@@ -91,9 +93,11 @@ def _prepare(out: Path, identity: dict) -> None:
                 f"{manifest}: {out} holds the results of another sweep (it differs in "
                 f"{', '.join(differ)}); write to another folder, or delete this one to start again"
             )
+        executions = list(old.get("executions", []))
     elif out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ResumeError(f"{out}: exists and is not a sweep's output folder (no {results.MANIFEST})")
     (out / results.CHUNKS).mkdir(parents=True, exist_ok=True)
+    return executions
 
 
 def _progress(total: int, initial: int, enabled: bool):
@@ -163,13 +167,13 @@ def run_sweep(
         "keys": list(key_names),
         "runs": n_runs,
         "version": __version__,
-        "execution": execution,
+        "executions": [execution],
         "outputs": {"summary": results.SUMMARY, "chunks": results.CHUNKS}
         | ({"trajectories": results.TRAJECTORIES} if spec.trajectory_every else {}),
         "complete": False,
     }
     if out is not None:
-        _prepare(out, identity)
+        manifest["executions"] = _prepare(out, identity) + [execution]
         if spec.trajectory_every:
             (out / results.TRAJECTORIES).mkdir(exist_ok=True)
         results.clean_temporaries(out)
