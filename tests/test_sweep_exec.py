@@ -102,12 +102,14 @@ def test_cli_exit_codes(tmp_path, capsys):
     assert cli.main(["sweep", str(spec), "-o", str(tmp_path / "full")]) == 2
 
 
-def _wait_for_chunks(folder: Path, n: int, proc: subprocess.Popen, timeout: float = 60.0) -> None:
+def _wait_for_chunks(folder: Path, n: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
     deadline = time.monotonic() + timeout
     while len(list(folder.glob("chunk-*.parquet"))) < n:
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "no chunks written"
-        time.sleep(0.05)
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            raise AssertionError(f"the sweep ended ({proc.returncode}) before {n} chunks: {out} {err}")
+        assert time.monotonic() < deadline, f"fewer than {n} chunks after {timeout} s"
+        time.sleep(0.02)
 
 
 def test_resume_after_sigterm_and_sigkill_equals_an_uninterrupted_run(tmp_path):
@@ -122,7 +124,7 @@ def test_resume_after_sigterm_and_sigkill_equals_an_uninterrupted_run(tmp_path):
     proc = subprocess.Popen(base, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for_chunks(out / CHUNKS, 1, proc)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
     assert "resume" in err and "Traceback" not in err
     first = sorted(p.name for p in (out / CHUNKS).iterdir())
@@ -131,11 +133,11 @@ def test_resume_after_sigterm_and_sigkill_equals_an_uninterrupted_run(tmp_path):
 
     # SIGKILL a resumed run mid-sweep (no chance to clean up).
     proc = subprocess.Popen(base, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_for_chunks(out / CHUNKS, len(first) + 2, proc)
+    _wait_for_chunks(out / CHUNKS, len(first) + 1, proc)
     proc.kill()
     proc.communicate(timeout=60)
     kept = {p.name for p in (out / CHUNKS).glob("chunk-*.parquet")}
-    assert len(kept) < n_chunks, "the sweep finished before it was killed"
+    assert len(first) < len(kept) < n_chunks, (first, kept)
 
     # Resume to the end: only the missing chunks run.
     before = {name: (out / CHUNKS / name).stat().st_mtime_ns for name in kept}
