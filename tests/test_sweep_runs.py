@@ -274,3 +274,11 @@ def test_local_strategies_give_the_same_rows(tmp_path):
     first = next(iter(tables.values()))
     for key, table in tables.items():
         assert table.equals(first), key
+
+
+def test_a_base_with_a_table_the_fast_path_does_not_know_takes_the_generic_path(tmp_path):
+    """E.g. a [controller] table: the batch kernel would ignore it, simulate_preset runs it."""
+    spec = spec_file(tmp_path, MIXED)
+    assert Plan.build(spec.keys, spec.base, spec.base_raw, "adaptive", None).fast
+    raw = dict(spec.base_raw, controller={"target": [0.3, 0.3, 0.35, 0.0, 0.0, 0.0]})
+    assert not Plan.build(spec.keys, spec.base, raw, "adaptive", None).fast

@@ -5,7 +5,8 @@ Everything here is plain data and functions, picklable, so that the same
 
 Two paths, chosen per sweep:
 
-- fast (every key has a "param", "state" or "table" target, `keys.Target`):
+- fast (every key has a "param", "state" or "table" target, `keys.Target`,
+  and the base preset has no table beyond `FAST_TABLES`):
   the runs' parameter vectors, initial states and schedule tables are built
   with NumPy from the base preset's (one column written per key), checked at
   once (`_check_fast`: each value against its key's schema bounds, then the
@@ -63,6 +64,10 @@ TRAJECTORY_NUMBERS = (
     + ("tip_x", "tip_z", "tip_angle")
 )
 INVALID = "invalid: "  # prefix of the status of a run whose preset is refused
+# The tables of a preset document that the fast path reproduces (the batch kernel runs params,
+# initial, run and inputs; description and sliders do not change a run). A base preset with any
+# other table (a [controller], say) takes the generic path, which runs what simulate_preset runs.
+FAST_TABLES = frozenset({"description", "params", "initial", "run", "inputs", "sliders"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,7 +117,11 @@ class Plan:
     def build(
         cls, keys: tuple[Key, ...], base: Preset, base_raw: dict, method: Method, stride_s: float | None
     ):
-        fast = method != "scipy" and all(k.target.kind != "generic" for k in keys)
+        fast = (
+            method != "scipy"
+            and set(base_raw) <= FAST_TABLES
+            and all(k.target.kind != "generic" for k in keys)
+        )
         return cls(
             keys=keys,
             fast=fast,
