@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -162,9 +163,9 @@ def test_resume_after_sigterm_and_sigkill_equals_an_uninterrupted_run(tmp_path):
 # --------------------------------------------------------------------------- worker processes that die
 
 
-def die_once(plan, chunk, start, values, marker_dir=None):
-    """run_chunk, except that the first process to run chunk 1 dies (marker file: once per test)."""
-    marker = Path(os.environ["OCTARM_TEST_MARKER"]) / f"died-{chunk}"
+def die_once(plan, chunk, start, values, marker_dir: str = ""):
+    """run_chunk, except that the first process to run chunk 1 dies (a marker file in marker_dir)."""
+    marker = Path(marker_dir) / f"died-{chunk}"
     if chunk == 1 and not marker.exists():
         marker.write_text("x")
         os._exit(3)
@@ -175,11 +176,12 @@ def _tasks(spec, size):
     return [(c, c * size, spec.values[c * size : (c + 1) * size]) for c in range(-(-spec.n_runs // size))]
 
 
-def test_a_chunk_whose_worker_process_died_runs_again(tmp_path, monkeypatch):
-    monkeypatch.setenv("OCTARM_TEST_MARKER", str(tmp_path))
+def test_a_chunk_whose_worker_process_died_runs_again(tmp_path):
     spec = load_sweep(write(tmp_path, SMALL))
     plan = Plan.build(spec.keys, spec.base, spec.base_raw, "adaptive", None)
-    results = list(run_local(plan, _tasks(spec, 10), 2, "processes", run=die_once))
+    results = list(
+        run_local(plan, _tasks(spec, 10), 2, "processes", run=partial(die_once, marker_dir=str(tmp_path)))
+    )
     assert (tmp_path / "died-1").exists()
     runs = np.concatenate([r.runs for r in results])
     assert sorted(runs.tolist()) == list(range(spec.n_runs))  # every run once
@@ -205,10 +207,9 @@ def test_dask_in_process_cluster_equals_local(tmp_path):
     assert '"mode": "dask"' in (tmp_path / "out" / MANIFEST).read_text()
 
 
-def test_dask_worker_processes_and_a_worker_that_dies(tmp_path, monkeypatch):
+def test_dask_worker_processes_and_a_worker_that_dies(tmp_path):
     """scheduler="local" starts a LocalCluster of real worker processes; a worker killed while it
     runs a chunk loses nothing: the chunk runs again, and no run appears twice."""
-    monkeypatch.setenv("OCTARM_TEST_MARKER", str(tmp_path))  # inherited by the worker processes
     spec = load_sweep(write(tmp_path, SMALL))
     local = run_sweep(spec, workers=1)
     on_dask = run_sweep(spec, scheduler="local", workers=2)
@@ -217,7 +218,9 @@ def test_dask_worker_processes_and_a_worker_that_dies(tmp_path, monkeypatch):
     from octarm_app.sweeps.cluster import run_on_dask
 
     plan = Plan.build(spec.keys, spec.base, spec.base_raw, "adaptive", None)
-    results = list(run_on_dask(plan, _tasks(spec, 10), "local", 2, run=die_once))
+    results = list(
+        run_on_dask(plan, _tasks(spec, 10), "local", 2, run=partial(die_once, marker_dir=str(tmp_path)))
+    )
     assert (tmp_path / "died-1").exists()
     runs = sorted(np.concatenate([r.runs for r in results]).tolist())
     assert runs == list(range(spec.n_runs))
