@@ -28,13 +28,12 @@ from numba import prange
 from ._jit import kernel, parallel_kernel
 from .arm import energy_kernel, tip_pose_kernel
 from .integrators import (
-    _A,
-    _C,
-    _D,
-    _E,
     MAX_FACTOR,
     MIN_FACTOR,
     SAFETY,
+    dp54_attempt,
+    dp54_dense,
+    dp54_interpolate,
     rk4_integrate,
     state_rate,
     state_status,
@@ -57,13 +56,6 @@ ROW_STEPS = 21  # accepted steps
 ROW_REJECTED = 22  # rejected steps (adaptive)
 ROW_RHS = 23  # right-hand-side evaluations
 N_ROW = 24
-
-
-@kernel
-def _interpolate(y, dense, theta, j):
-    """Entry j of DP5(4)'s 4th-order continuous extension at theta (`integrators.dp54_advance`)."""
-    th1 = 1.0 - theta
-    return y[j] + theta * (dense[0, j] + th1 * (dense[1, j] + theta * (dense[2, j] + th1 * dense[3, j])))
 
 
 @kernel
@@ -127,25 +119,8 @@ def dp54_summary(
         if t + step_now >= t_stop - 1e-12 * max(1.0, abs(t_stop)):
             step_now = t_stop - t
             hit = True
-        ok = True
-        for s in range(1, 7):
-            for j in range(N_STATE):
-                acc = y[j]
-                for r in range(s):
-                    acc += step_now * _A[s, r] * k[r, j]
-                ytmp[j] = acc
-            ok &= state_rate(t + _C[s] * step_now, ytmp, pvec, table, _C[s] == 1.0, tau, k[s], M, h, G, rhs)
+        err = dp54_attempt(t, step_now, y, k, ytmp, pvec, table, rtol, atol, tau, M, h, G, rhs)
         n_f += 6
-        err = 0.0
-        for j in range(N_STATE):
-            e = 0.0
-            for s in range(7):
-                e += _E[s] * k[s, j]
-            scale = atol + rtol * max(abs(y[j]), abs(ytmp[j]))
-            err += (step_now * e / scale) ** 2
-        err = math.sqrt(err / N_STATE)
-        if not ok or not math.isfinite(err):
-            err = 1e10
         if err > 1.0:
             n_rej += 1
             step = step_now * max(MIN_FACTOR, SAFETY * err**-0.2)
@@ -158,23 +133,14 @@ def dp54_summary(
             row[ROW_STEPS], row[ROW_REJECTED], row[ROW_RHS] = n_acc, n_rej, n_f
             return i_out, status
         t_new = t_stop if hit else t + step_now
-        for j in range(N_STATE):
-            ydiff = ytmp[j] - y[j]
-            bspl = step_now * k[0, j] - ydiff
-            dense[0, j] = ydiff
-            dense[1, j] = bspl
-            dense[2, j] = ydiff - step_now * k[6, j] - bspl
-            d5 = 0.0
-            for s in range(7):
-                d5 += _D[s] * k[s, j]
-            dense[3, j] = step_now * d5
+        dp54_dense(y, ytmp, k, step_now, dense)
         first = i_out
         while i_out < n_out and t_out[i_out] <= t_new:
             theta = (t_out[i_out] - t) / step_now
             shortest = min(
-                _interpolate(y, dense, theta, 0),
-                _interpolate(y, dense, theta, 1),
-                _interpolate(y, dense, theta, 2),
+                dp54_interpolate(y, dense, theta, 0),
+                dp54_interpolate(y, dense, theta, 1),
+                dp54_interpolate(y, dense, theta, 2),
             )
             if shortest < min_len:
                 min_len = shortest
@@ -182,13 +148,13 @@ def dp54_summary(
             if stride > 0 and i_out % stride == 0:
                 m = i_out // stride
                 for j in range(N_STATE):
-                    traj_y[m, j] = _interpolate(y, dense, theta, j)
+                    traj_y[m, j] = dp54_interpolate(y, dense, theta, j)
                 tau_at(t_out[i_out], table, traj_tau[m])
             i_out += 1
         if i_out > first:  # the last sample of this step, whole
             theta = (t_out[i_out - 1] - t) / step_now
             for j in range(N_STATE):
-                row[ROW_Y + j] = _interpolate(y, dense, theta, j)
+                row[ROW_Y + j] = dp54_interpolate(y, dense, theta, j)
             row[ROW_MIN_LENGTH] = min_len
             row[ROW_MIN_INDEX] = i_min
         t = t_new

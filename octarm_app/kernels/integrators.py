@@ -175,6 +175,59 @@ MAX_FACTOR = 5.0
 
 
 @kernel
+def dp54_attempt(t, step, y, k, ytmp, pvec, table, rtol, atol, tau, M, h, G, rhs):
+    """One Dormand-Prince 5(4) step of size ``step`` from (t, y), k[0] = y'(t) given; its error norm.
+
+    Fills k[1..6] and ytmp (the 5th-order solution, whose rate k[6] is the next
+    step's k[0]: FSAL). The norm is the RMS of err / (atol + rtol |y|); 1e10
+    (reject, shrink, retry) if a stage's M was not positive definite or the norm
+    is not finite. M, h, G, rhs, tau: scratch (`state_rate`).
+    """
+    ok = True
+    for s in range(1, 7):
+        for j in range(N_STATE):
+            acc = y[j]
+            for r in range(s):
+                acc += step * _A[s, r] * k[r, j]
+            ytmp[j] = acc
+        # Stages at the step's end (c = 1) see the input from the left.
+        ok &= state_rate(t + _C[s] * step, ytmp, pvec, table, _C[s] == 1.0, tau, k[s], M, h, G, rhs)
+    err = 0.0
+    for j in range(N_STATE):
+        e = 0.0
+        for s in range(7):
+            e += _E[s] * k[s, j]
+        scale = atol + rtol * max(abs(y[j]), abs(ytmp[j]))
+        err += (step * e / scale) ** 2
+    err = math.sqrt(err / N_STATE)
+    if not ok or not math.isfinite(err):
+        return 1e10
+    return err
+
+
+@kernel
+def dp54_dense(y, ytmp, k, step, dense):
+    """dense (4, 12): the coefficients of the accepted step's 4th-order continuous extension."""
+    for j in range(N_STATE):
+        ydiff = ytmp[j] - y[j]
+        bspl = step * k[0, j] - ydiff
+        dense[0, j] = ydiff
+        dense[1, j] = bspl
+        dense[2, j] = ydiff - step * k[6, j] - bspl
+        d5 = 0.0
+        for s in range(7):
+            d5 += _D[s] * k[s, j]
+        dense[3, j] = step * d5
+
+
+@kernel
+def dp54_interpolate(y, dense, theta, j):
+    """Entry j of the continuous extension at theta in [0, 1] of the step from y (`dp54_dense`)."""
+    th1 = 1.0 - theta
+    return y[j] + theta * (dense[0, j] + th1 * (dense[1, j] + theta * (dense[2, j] + th1 * dense[3, j])))
+
+
+@kernel
 def dp54_integrate(
     y0, t_out, breaks, pvec, table, rtol, atol, h_init, h_min, max_steps, out_y, out_tau, stats
 ):
@@ -250,27 +303,8 @@ def dp54_advance(
         if t + step_now >= t_stop - 1e-12 * max(1.0, abs(t_stop)):
             step_now = t_stop - t
             hit = True
-        ok = True
-        for s in range(1, 7):
-            for j in range(N_STATE):
-                acc = y[j]
-                for r in range(s):
-                    acc += step_now * _A[s, r] * k[r, j]
-                ytmp[j] = acc
-            # Stages at the step's end (c = 1) see the input from the left.
-            ok &= state_rate(t + _C[s] * step_now, ytmp, pvec, table, _C[s] == 1.0, tau, k[s], M, h, G, rhs)
+        err = dp54_attempt(t, step_now, y, k, ytmp, pvec, table, rtol, atol, tau, M, h, G, rhs)
         n_f += 6
-        # ytmp now holds the 5th-order solution (the last stage point, FSAL).
-        err = 0.0
-        for j in range(N_STATE):
-            e = 0.0
-            for s in range(7):
-                e += _E[s] * k[s, j]
-            scale = atol + rtol * max(abs(y[j]), abs(ytmp[j]))
-            err += (step_now * e / scale) ** 2
-        err = math.sqrt(err / N_STATE)
-        if not ok or not math.isfinite(err):
-            err = 1e10  # reject; shrink and retry
         if err > 1.0:
             n_rej += 1
             step = step_now * max(MIN_FACTOR, SAFETY * err**-0.2)
@@ -283,23 +317,11 @@ def dp54_advance(
             stats[0], stats[1], stats[2] = n_acc, n_rej, n_f
             return i_out, status
         t_new = t_stop if hit else t + step_now
-        for j in range(N_STATE):
-            ydiff = ytmp[j] - y[j]
-            bspl = step_now * k[0, j] - ydiff
-            dense[0, j] = ydiff
-            dense[1, j] = bspl
-            dense[2, j] = ydiff - step_now * k[6, j] - bspl
-            d5 = 0.0
-            for s in range(7):
-                d5 += _D[s] * k[s, j]
-            dense[3, j] = step_now * d5
+        dp54_dense(y, ytmp, k, step_now, dense)
         while i_out < n_out and t_out[i_out] <= t_new:
             theta = (t_out[i_out] - t) / step_now
-            th1 = 1.0 - theta
             for j in range(N_STATE):
-                out_y[i_out, j] = y[j] + theta * (
-                    dense[0, j] + th1 * (dense[1, j] + theta * (dense[2, j] + th1 * dense[3, j]))
-                )
+                out_y[i_out, j] = dp54_interpolate(y, dense, theta, j)
             tau_at(t_out[i_out], table, out_tau[i_out])
             i_out += 1
         t = t_new
