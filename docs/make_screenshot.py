@@ -1,9 +1,13 @@
 """Take docs/screenshot.png of the running browser app (headless Debian chromium + playwright).
 
     python docs/make_screenshot.py            # starts the app on a free port itself
+    python docs/make_screenshot.py --control  # docs/control_screenshot.png instead
 
 It sets a push on tau_3 and bends on tau_5 and tau_6, presses Play so the
-picture shows a bent, extended arm, then saves a 1400x900 screenshot.
+picture shows a bent, extended arm, then saves a 1400x900 screenshot. With
+``--control`` it chooses tip impedance in the Control folder and drags the
+target (the gizmo's x-z plane handle, found by its colour) up and to the
+left, and shows the arm that followed it.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from playwright.sync_api import sync_playwright
 from octarm_app.app import serve
 
 OUT = Path(__file__).with_name("screenshot.png")
+CONTROL_OUT = Path(__file__).with_name("control_screenshot.png")
+PLANE_HANDLE_RGB = (120, 216, 155)  # three.js TransformControls' x-z plane handle
 ARGS = [
     "--no-sandbox",
     "--disable-gpu",
@@ -30,7 +36,33 @@ ARGS = [
 ]
 
 
+def drag_target(page, shot: Path) -> None:
+    """Choose tip impedance and drag the target gizmo by its plane handle."""
+    import numpy as np
+    from PIL import Image
+
+    page.wait_for_function("!document.body.innerText.includes('Compiling the controllers')", timeout=180_000)
+    page.get_by_role("combobox", name="mode").click()
+    page.get_by_role("option", name="tip impedance").click()
+    page.wait_for_function(
+        "window.__viserSceneTree.getState()['/control/target']?.visibility === true", timeout=30_000
+    )
+    time.sleep(1.0)
+    page.screenshot(path=str(shot))
+    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    ys, xs = np.nonzero(np.abs(img - np.array(PLANE_HANDLE_RGB)).sum(axis=-1) < 30)
+    x, y = float(xs.mean()), float(ys.mean())
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for i in range(1, 21):
+        page.mouse.move(x - 6 * i, y - 4 * i)
+        time.sleep(0.05)
+    page.mouse.up()
+
+
 def main() -> int:
+    control = "--control" in sys.argv[1:]
+    out = CONTROL_OUT if control else OUT
     stop = threading.Event()
     ready: dict = {}
     thread = threading.Thread(
@@ -46,7 +78,7 @@ def main() -> int:
             page.goto(ready["url"])
             page.wait_for_function("!document.body.innerText.includes('Connecting')", timeout=60_000)
             # Type into each slider's number box: arrow keys that miss the slider would turn the camera.
-            for label, value in (("tau_3", "5"), ("tau_6", "0.2"), ("tau_5", "-0.5")):
+            for label, value in () if control else (("tau_3", "5"), ("tau_6", "0.2"), ("tau_5", "-0.5")):
                 row = page.locator("label", has_text=label).first.locator(
                     "xpath=ancestor::div[.//*[@role='slider']][1]"
                 )
@@ -54,15 +86,19 @@ def main() -> int:
                 box.fill(value)
                 box.press("Enter")
             page.get_by_role("button", name="Play").click()
-            time.sleep(8.0)
-            for note in page.locator("button[aria-label='Close']").all():  # the "software WebGL" notice
+            for note in page.locator("button.mantine-Notification-closeButton").all():  # "software WebGL"
                 note.click()
-            page.screenshot(path=str(OUT))
+            if control:
+                drag_target(page, out)
+            time.sleep(8.0)
+            for note in page.locator("button.mantine-Notification-closeButton").all():  # "software WebGL"
+                note.click()
+            page.screenshot(path=str(out))
             browser.close()
     finally:
         stop.set()
         thread.join(30)
-    print(f"wrote {OUT}")
+    print(f"wrote {out}")
     return 0
 
 
