@@ -85,3 +85,31 @@ def test_box_corners_have_no_numerical_failure(presets, name):
         f"\n{name}: {len(rows)} corners, {sum(f is not None for *_, f in rows)} physical stops, "
         f"{len(slow)} slower than {SIM_SECONDS / WALL_SECONDS:g}x real time: {slow}"
     )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["joint_pd", "tip_impedance"])
+def test_box_corners_under_a_controller_have_no_numerical_failure(presets, mode):
+    """The same corners with a controller driving the default arm to a target (its torques at most the
+    sliders'): the closed loop at the box's corners may be slow or stop physically, never fail."""
+    preset = presets["octarm_interactive"]
+    rows = []
+    for corner in CORNERS:
+        params = _corner_params(preset, *corner)
+        engine = eng.SimEngine(dataclasses.replace(preset, params=params), recorder_capacity=1000)
+        engine._apply(eng.SetControlMode(mode))
+        engine._apply(eng.SetTarget(0.7, 0.3))
+        started = time.monotonic()
+        while time.monotonic() - started < WALL_SECONDS / 2:
+            snap = engine.snapshot()
+            if snap.failure is not None or snap.t >= SIM_SECONDS / 2 - 1e-9:
+                break
+            engine._apply(eng.Step(0.05))
+        snap = engine.snapshot()
+        rows.append((corner, snap.t, snap.failure))
+        if snap.failure is not None:
+            assert "minimum length" in snap.failure, f"{mode} {corner}: {snap.failure}"
+        assert np.all(np.isfinite(snap.q)) and np.all(np.isfinite(snap.qd))
+        assert np.all(np.abs(snap.tau) <= np.asarray(preset.tau_range) * (1 + 1e-12))
+    stops = [(c, t) for c, t, f in rows if f is not None]
+    print(f"\n{mode}: {len(rows)} corners, {len(stops)} physical stops: {stops}")
