@@ -331,6 +331,15 @@ def simulate(
     if status == layout.STATUS_OK and not isinstance(schedule, Schedule):
         out_tau[-1] = vector6("tau", schedule(t_grid[-1], out_y[-1, :6].copy(), out_y[-1, 6:].copy()))
     info.update(steps=int(stats[0]), rejected_steps=int(stats[1]), rhs_evaluations=int(stats[2]))
+    return _finish(params, info, t_grid, written, status, out_y, out_tau)
+
+
+PROGRESS_CHUNK = 500  # samples per chunk when a progress callback is given
+
+
+def _finish(params, info, t_grid, written, status, out_y, out_tau, out_ctrl=None) -> Trajectory:
+    """The first ``written`` samples as a Trajectory with its status; raises SimulationError (holding
+    it) if the run stopped early."""
     traj = Trajectory(
         t=t_grid[:written].copy(),
         q=np.ascontiguousarray(out_y[:written, :6]),
@@ -338,18 +347,11 @@ def simulate(
         tau=out_tau[:written].copy(),
         params=params,
         info=info,
+        control=None if out_ctrl is None else out_ctrl[:written].copy(),
     )
-    return _finish(traj, status, t_grid, out_y[max(written - 1, 0)])
-
-
-PROGRESS_CHUNK = 500  # samples per chunk when a progress callback is given
-
-
-def _finish(traj: Trajectory, status: int, t_grid: np.ndarray, y_last: np.ndarray) -> Trajectory:
-    """The trajectory with its status; raises SimulationError (holding it) if the run stopped early."""
     if status != layout.STATUS_OK:
-        t_stop = t_grid[min(len(traj), len(t_grid) - 1)]
-        message = describe_status(status, t_stop, y_last, traj.params)
+        t_stop = t_grid[min(written, len(t_grid) - 1)]
+        message = describe_status(status, t_stop, out_y[max(written - 1, 0)], params)
         traj.info["status"] = message
         raise SimulationError(message, traj, status)
     traj.info["status"] = "ok"
@@ -398,16 +400,7 @@ def _simulate_controlled(params, controller, y0, t_grid, method, rtol, atol, max
         rejected_steps=int(total[1]),
         rhs_evaluations=int(total[2]),
     )
-    traj = Trajectory(
-        t=t_grid[:written].copy(),
-        q=np.ascontiguousarray(out_y[:written, :6]),
-        qd=np.ascontiguousarray(out_y[:written, 6:]),
-        tau=out_tau[:written].copy(),
-        params=params,
-        info=info,
-        control=out_ctrl[:written].copy(),
-    )
-    return _finish(traj, status, t_grid, out_y[max(written - 1, 0)])
+    return _finish(params, info, t_grid, written, status, out_y, out_tau, out_ctrl)
 
 
 def _run_in_chunks(run_piece, y0, t_grid, chunk, progress):
