@@ -30,15 +30,21 @@ from .simulate import simulate, simulate_preset
 from .trajectory import SimulationError, Trajectory
 
 if TYPE_CHECKING:
+    from .app.recording import show
     from .sweeps import sweep
 
 
 def __getattr__(name: str):
-    """``octarm_app.sweep`` (`octarm_app.sweeps.sweep`), loaded on first use: it needs pyarrow."""
+    """``octarm_app.sweep`` (`octarm_app.sweeps.sweep`, it needs pyarrow) and ``octarm_app.show``
+    (`octarm_app.app.recording.show`, it needs viser), loaded on first use."""
     if name == "sweep":
         from .sweeps import sweep  # deferred: pyarrow takes 0.2 s to load, the app does not need it
 
         return sweep
+    if name == "show":
+        from .app.recording import show  # deferred: viser loads only for the views
+
+        return show
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -65,6 +71,7 @@ __all__ = [
     "load_preset",
     "mass_matrix",
     "mass_matrix_derivatives",
+    "show",
     "simulate",
     "simulate_preset",
     "sweep",

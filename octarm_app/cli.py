@@ -6,6 +6,7 @@
     octarm-app simulate PRESET_OR_PATH -o out.csv [--t-end T] [--dt DT] [--method M]
     octarm-app check PRESET_OR_PATH [--t-end T] [--dt DT] [--method M]
     octarm-app verify OUT.csv                            check a CSV against its .json sidecar
+    octarm-app render RUN.csv -o RUN.viser [--fps F]     a run as a viser recording (or .html)
     octarm-app sweep SWEEP_OR_PATH -o OUT_DIR [--workers N] [--scheduler ADDRESS] [--method M]
 
 Exit codes: 0 success, 1 a simulation stopped early, a check failed or a CSV
@@ -36,7 +37,8 @@ from ._version import __version__
 from .checks import check_trajectory
 from .inputs import InvalidCommandError, check_preset_fits
 from .io.presets import DEFAULT_PRESET, METHODS, PresetError, load_preset, preset_dir, preset_names
-from .io.trajectory_csv import sidecar_path, verify_trajectory_files, write_trajectory
+from .io.run_csv import MAX_RUN_BYTES, RunFileError, read_run, sidecar_params
+from .io.trajectory_csv import atomic_write_bytes, sidecar_path, verify_trajectory_files, write_trajectory
 from .preset import Preset
 from .simulate import SimulationError, simulate_preset
 
@@ -187,6 +189,21 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("csv", type=Path, metavar="OUT.csv", help="the CSV file (.csv or .csv.gz)")
+
+    p = sub.add_parser(
+        "render",
+        help="write a run (a trajectory CSV) as a viser scene recording (.viser) or a self-contained .html",
+        description=(
+            "Write the run in RUN.csv (this project's CSV, or any CSV with t, d1, d2, d3, k1, k2, k3) "
+            "as a viser scene recording: the arm moving through the whole run at its real timing, "
+            "which viser's static client plays with a timeline (README, 'Replay and share'). "
+            "OUT.viser is the recording; OUT.html is a self-contained page with it. The parameters "
+            "(the tube's radius) come from RUN.json beside the CSV if there is one."
+        ),
+    )
+    p.add_argument("csv", type=Path, metavar="RUN.csv", help="the run (.csv or .csv.gz)")
+    p.add_argument("-o", "--output", required=True, type=Path, metavar="OUT.viser", help=".viser or .html")
+    p.add_argument("--fps", type=_positive, default=30.0, help="frames per second of the run's time (30)")
 
     p = sub.add_parser(
         "sweep",
@@ -444,6 +461,31 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    out: Path = args.output
+    if out.suffix not in (".viser", ".html"):
+        raise UsageError(f"{out}: the output must end in .viser or .html")
+    try:
+        size = args.csv.stat().st_size
+        if size > MAX_RUN_BYTES:
+            raise RunFileError(
+                f"{args.csv}: {size / 2**20:.0f} MB, more than the {MAX_RUN_BYTES // 2**20} MB limit"
+            )
+        run = read_run(args.csv.read_bytes(), str(args.csv), sidecar_params(args.csv))
+    except OSError as exc:
+        raise UsageError(f"{args.csv}: cannot read ({exc.strerror})") from None
+    except RunFileError as exc:
+        raise UsageError(str(exc)) from None
+    # deferred: viser (the scene and its serializer) loads only for `render` and `serve`
+    from .app.recording import record_run
+
+    serializer = record_run(run, fps=args.fps)
+    data = serializer.as_html().encode() if out.suffix == ".html" else serializer.serialize()
+    atomic_write_bytes(out, data)
+    print(f"wrote {out}: {len(run):,} samples, t = {run.t[0]:g} .. {run.t[-1]:g} s, {len(data) / 1e6:.1f} MB")
+    return EXIT_OK
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweeps import ResumeError, SweepError, load_sweep, run_sweep  # deferred: only `sweep` needs pyarrow
 
@@ -485,6 +527,7 @@ COMMANDS = {
     "check": cmd_check,
     "verify": cmd_verify,
     "sweep": cmd_sweep,
+    "render": cmd_render,
 }
 # Commands during which SIGTERM is handled like Ctrl-C (`serve` handles it itself).
 SIGTERM_AS_INTERRUPT = ("simulate", "check", "sweep")

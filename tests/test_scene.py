@@ -40,7 +40,7 @@ def scene():
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         snapshot = eng.SimEngine(load_preset("octarm_interactive")).snapshot()
-        yield ArmScene(server, snapshot), snapshot
+        yield ArmScene(server, snapshot.q, snapshot.params.radius), snapshot
     finally:
         server.stop()
 

@@ -40,9 +40,10 @@ def _tip_wxyz(angle: float) -> np.ndarray:
 
 
 class ArmScene:
-    def __init__(self, server: viser.ViserServer, snapshot: Snapshot):
+    """The arm's nodes, created at pose q (radius [m]) and moved in place by `draw` / `update`."""
+
+    def __init__(self, server: viser.ViserServer, q: np.ndarray, radius: float):
         scene = server.scene
-        q = snapshot.q
         self._faces = tube_faces(RINGS_PER_SECTION)
         scene.set_up_direction("+z")
         # The motion plane as plain line segments: viser's shader grid shades every pixel of
@@ -66,7 +67,7 @@ class ArmScene:
             color=(20, 20, 20),
         )
         xyz, heading = section_samples(q, RINGS_PER_SECTION)
-        radius = max(snapshot.params.radius, MIN_DRAWN_RADIUS)
+        radius = max(radius, MIN_DRAWN_RADIUS)
         self.tubes = [
             scene.add_mesh_simple(
                 f"/arm/section{i + 1}",
@@ -79,9 +80,7 @@ class ArmScene:
             )
             for i in range(3)
         ]
-        x, z, angle = (
-            snapshot.diagnostics.tip if snapshot.diagnostics else (xyz[2, -1, 0], xyz[2, -1, 2], 0.0)
-        )
+        x, z, angle = float(xyz[2, -1, 0]), float(xyz[2, -1, 2]), float(heading[2, -1])
         self.tip = scene.add_frame(
             "/arm/tip", axes_length=0.06, axes_radius=0.004, position=(x, 0.0, z), wxyz=_tip_wxyz(angle)
         )
@@ -102,10 +101,13 @@ class ArmScene:
 
     def update(self, snapshot: Snapshot) -> None:
         """Move every node to the snapshot's configuration (call inside server.atomic())."""
-        q = snapshot.q
+        self.draw(snapshot.q, snapshot.params.radius)
+
+    def draw(self, q: np.ndarray, radius: float) -> None:
+        """Move every node to pose q with tube radius ``radius`` [m]."""
         self.spline.points = backbone(q, BACKBONE_POINTS)
         xyz, heading = section_samples(q, RINGS_PER_SECTION)
-        radius = max(snapshot.params.radius, MIN_DRAWN_RADIUS)
+        radius = max(radius, MIN_DRAWN_RADIUS)
         for i, tube in enumerate(self.tubes):
             tube.vertices = tube_vertices(xyz[i], heading[i], radius)
         angle = float(heading[2, -1])

@@ -66,7 +66,7 @@ class ArmApp:
         self.engine = engine
         server.gui.configure_theme(show_share_button=False, control_width="medium")
         snap = engine.snapshot()
-        self.scene = ArmScene(server, snap)
+        self.scene = ArmScene(server, snap.q, snap.params.radius)
         self.controls = ControlPanel(server, engine, presets)
         self.target = TargetControl(server, self.controls.post_from, self.controls.notify)
         gui = server.gui

@@ -1,0 +1,145 @@
+"""Reading a run back: a trajectory CSV (this project's, or measured data: t and q) as a `Trajectory`.
+
+Accepted: any CSV whose header has at least ``t, d1, d2, d3, k1, k2, k3``
+(columns in any order; other columns are ignored unless they are this
+project's rates ``d1_dot .. k3_dot`` or inputs ``tau1 .. tau6``, which are
+used). What a file lacks is derived with the model: the rates by finite
+differences of q (`numpy.gradient`, second order), the inputs as zero, the
+tip and the energies from the kernels. A ``.csv.gz`` (gzip) is read too.
+
+Nothing in a file is evaluated, used as a path or written anywhere: the bytes
+are decoded, split and converted with ``float``. A bad file raises
+`RunFileError` naming the file, the line and the column at fault: a number
+that is not one, a missing column or field, time not increasing, a section
+length not above ``min_length``, a value that is not finite. Limits:
+`MAX_RUN_BYTES` (decompressed) and `MAX_RUN_ROWS`.
+"""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import io
+import json
+import math
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from ..kernels.layout import CHANNEL_NAMES, STATE_NAMES
+from ..params import ArmParams
+from ..trajectory import Trajectory
+from .trajectory_csv import sidecar_path
+
+MAX_RUN_BYTES = 64 * 2**20  # [bytes] of CSV text, after decompression (~150,000 rows of this project's CSV)
+MAX_RUN_ROWS = 1_000_000  # data rows
+REQUIRED = ("t",) + STATE_NAMES
+RATES = tuple(f"{s}_dot" for s in STATE_NAMES)
+
+
+class RunFileError(ValueError):
+    """A run file that cannot be read; the message names the file, and the line and column at fault."""
+
+
+def _text(data: bytes, name: str) -> str:
+    if data[:2] == b"\x1f\x8b":
+        try:
+            with gzip.GzipFile(fileobj=io.BytesIO(data)) as gz:
+                data = gz.read(MAX_RUN_BYTES + 1)
+        except (OSError, EOFError, zlib.error) as exc:
+            raise RunFileError(f"{name}: not a readable gzip file ({exc})") from None
+    if len(data) > MAX_RUN_BYTES:
+        raise RunFileError(f"{name}: larger than {MAX_RUN_BYTES // 2**20} MB of CSV (the limit)")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise RunFileError(f"{name}: not UTF-8 text (byte {exc.start})") from None
+
+
+def read_run(data: bytes, name: str, params: ArmParams | None = None) -> Trajectory:
+    """The run in CSV bytes ``data`` as a `Trajectory` with ``params`` (default `ArmParams()`).
+
+    ``name`` only labels the messages. Raises `RunFileError` (see the module).
+    """
+    params = ArmParams() if params is None else params
+    rows = csv.reader(io.StringIO(_text(data, name), newline=""))
+    try:
+        header = [h.strip() for h in next(rows)]
+    except StopIteration:
+        raise RunFileError(
+            f"{name}: empty file (a header with t, d1, d2, d3, k1, k2, k3 is needed)"
+        ) from None
+    except csv.Error as exc:
+        raise RunFileError(f"{name}: line 1: {exc}") from None
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise RunFileError(
+            f"{name}: line 1: missing column(s) {', '.join(missing)} (needed: {', '.join(REQUIRED)})"
+        )
+    wanted = list(REQUIRED)
+    has_rates = all(c in header for c in RATES)
+    has_tau = all(c in header for c in CHANNEL_NAMES)
+    wanted += list(RATES) * has_rates + list(CHANNEL_NAMES) * has_tau
+    index = [header.index(c) for c in wanted]
+    values: list[list[float]] = []
+    previous_t = -math.inf
+    try:
+        for row in rows:
+            line = rows.line_num
+            if not row or all(not f.strip() for f in row):
+                continue  # a blank line
+            if len(values) >= MAX_RUN_ROWS:
+                raise RunFileError(f"{name}: more than {MAX_RUN_ROWS:,} data rows (the limit)")
+            if len(row) < len(header):
+                raise RunFileError(f"{name}: line {line}: {len(row)} fields, the header has {len(header)}")
+            numbers = []
+            for column, i in zip(wanted, index):
+                text = row[i].strip()
+                try:
+                    x = float(text)
+                except ValueError:
+                    raise RunFileError(
+                        f"{name}: line {line}, column {column}: {text[:40]!r} is not a number"
+                    ) from None
+                if not math.isfinite(x):
+                    raise RunFileError(f"{name}: line {line}, column {column}: {text!r} is not finite")
+                numbers.append(x)
+            if numbers[0] <= previous_t:
+                raise RunFileError(
+                    f"{name}: line {line}, column t: {numbers[0]!r} s does not increase "
+                    f"(previous {previous_t!r} s)"
+                )
+            previous_t = numbers[0]
+            for j in range(3):
+                if numbers[1 + j] <= params.min_length:
+                    raise RunFileError(
+                        f"{name}: line {line}, column d{j + 1}: {numbers[1 + j]!r} m is not above "
+                        f"min_length = {params.min_length} m"
+                    )
+            values.append(numbers)
+    except csv.Error as exc:
+        raise RunFileError(f"{name}: line {rows.line_num}: {exc}") from None
+    if len(values) < 2:
+        raise RunFileError(f"{name}: {len(values)} data row(s); a run needs at least 2")
+    table = np.array(values)
+    t, q = table[:, 0], np.ascontiguousarray(table[:, 1:7])
+    qd = np.ascontiguousarray(table[:, 7:13]) if has_rates else np.gradient(q, t, axis=0, edge_order=2)
+    tau = np.ascontiguousarray(table[:, -6:]) if has_tau else np.zeros_like(q)
+    info = {"source": name, "rates": "from the file" if has_rates else "finite differences of q"}
+    return Trajectory(t=t, q=q, qd=np.ascontiguousarray(qd), tau=tau, params=params, info=info)
+
+
+def sidecar_params(csv_path) -> ArmParams | None:
+    """The parameters a run's JSON sidecar records (`trajectory_csv.sidecar_path`); None without one.
+
+    Raises `RunFileError` naming the sidecar if it exists but cannot be read.
+    """
+    side = sidecar_path(Path(csv_path))
+    if not side.is_file():
+        return None
+    try:
+        params = json.loads(side.read_bytes())["params"]
+        return ArmParams(**params)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise RunFileError(f"{side}: cannot read the run's parameters ({exc})") from None
