@@ -2,12 +2,15 @@
 
     python docs/make_screenshot.py            # starts the app on a free port itself
     python docs/make_screenshot.py --control  # docs/control_screenshot.png instead
+    python docs/make_screenshot.py --runs     # docs/runs_screenshot.png: a loaded run beside the live arm
 
 It sets a push on tau_3 and bends on tau_5 and tau_6, presses Play so the
 picture shows a bent, extended arm, then saves a 1400x900 screenshot. With
 ``--control`` it chooses tip impedance in the Control folder and drags the
 target (the gizmo's x-z plane handle, found by its colour) up and to the
-left, and shows the arm that followed it.
+left, and shows the arm that followed it. With ``--runs`` it loads a run of
+``straight_start`` (simulated and written as CSV first) into the Runs folder,
+locks it to the live time and plays the live arm with the sliders pushed.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from octarm_app.app import serve
 
 OUT = Path(__file__).with_name("screenshot.png")
 CONTROL_OUT = Path(__file__).with_name("control_screenshot.png")
+RUNS_OUT = Path(__file__).with_name("runs_screenshot.png")
 PLANE_HANDLE_RGB = (120, 216, 155)  # three.js TransformControls' x-z plane handle
 ARGS = [
     "--no-sandbox",
@@ -34,6 +38,19 @@ ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
+
+
+def close_notifications(page) -> None:
+    """Close the notifications (the "software WebGL" notice, upload messages), one at a time."""
+    close = page.locator("button.mantine-Notification-closeButton")
+    for _ in range(10):
+        if close.count() == 0:
+            return
+        try:
+            close.first.click(timeout=2000)
+        except Exception:  # one closing by itself (an upload's message) cannot be clicked: leave it
+            return
+        time.sleep(0.3)
 
 
 def drag_target(page, shot: Path) -> None:
@@ -60,9 +77,26 @@ def drag_target(page, shot: Path) -> None:
     page.mouse.up()
 
 
+def load_run(page, folder: Path) -> None:
+    """Load a run of straight_start into the Runs folder and lock it to the live time."""
+    from octarm_app import load_preset, simulate_preset, write_trajectory
+
+    csv = write_trajectory(
+        simulate_preset(load_preset("straight_start"), t_end=8.0), folder / "straight_start.csv"
+    )
+    page.get_by_text("Runs", exact=True).click()
+    page.locator("input[type=file]").first.set_input_files(str(csv))
+    page.wait_for_function("window.__viserSceneTree.getState()['/runs/run1/backbone'] !== undefined")
+    page.get_by_text("lock to live time").click()
+
+
 def main() -> int:
+    import tempfile
+
     control = "--control" in sys.argv[1:]
-    out = CONTROL_OUT if control else OUT
+    runs = "--runs" in sys.argv[1:]
+    out = CONTROL_OUT if control else RUNS_OUT if runs else OUT
+    scratch = Path(tempfile.mkdtemp())
     stop = threading.Event()
     ready: dict = {}
     thread = threading.Thread(
@@ -85,14 +119,15 @@ def main() -> int:
                 box = row.locator("input").last
                 box.fill(value)
                 box.press("Enter")
-            page.get_by_role("button", name="Play").click()
-            for note in page.locator("button.mantine-Notification-closeButton").all():  # "software WebGL"
-                note.click()
+            if runs:
+                load_run(page, scratch)
+                page.get_by_role("button", name="Reset").click()
+            page.get_by_role("button", name="Play").first.click()  # the Run folder's
+            close_notifications(page)
             if control:
                 drag_target(page, out)
             time.sleep(8.0)
-            for note in page.locator("button.mantine-Notification-closeButton").all():  # "software WebGL"
-                note.click()
+            close_notifications(page)
             page.screenshot(path=str(out))
             browser.close()
     finally:

@@ -161,6 +161,30 @@ class SetControlGains:
         object.__setattr__(self, "zeta", CONTROL_ZETA.check(self.zeta))
 
 
+STATE_LIMIT = 1e6  # largest |q_i| or |q'_i| a command may carry (as the presets' MAX_MAGNITUDE)
+
+
+@dataclass(frozen=True)
+class SetState:
+    """Put the live arm in state (q, q') [m, 1/m; m/s, 1/(m s)]: e.g. a loaded run's at its slider's time."""
+
+    q: tuple[float, ...]
+    qd: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        for name in ("q", "qd"):
+            try:
+                values = tuple(getattr(self, name))
+            except TypeError:
+                raise InvalidCommandError(f"{name} must be 6 numbers, got {getattr(self, name)!r}") from None
+            if len(values) != 6 or not all(
+                not isinstance(v, bool) and isinstance(v, (int, float)) and abs(v) <= STATE_LIMIT
+                for v in values
+            ):  # NaN fails the comparison too
+                raise InvalidCommandError(f"{name} must be 6 finite numbers of magnitude <= {STATE_LIMIT:g}")
+            object.__setattr__(self, name, tuple(float(v) + 0.0 for v in values))
+
+
 @dataclass(frozen=True)
 class Play:
     pass
@@ -209,6 +233,7 @@ Command = (
     | SetControlMode
     | SetTarget
     | SetControlGains
+    | SetState
     | Play
     | Pause
     | Step
@@ -224,6 +249,7 @@ COMMAND_TYPES = (
     SetControlMode,
     SetTarget,
     SetControlGains,
+    SetState,
     Play,
     Pause,
     Step,

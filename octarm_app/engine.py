@@ -52,6 +52,7 @@ from .commands import (
     SetControlMode,
     SetInputSource,
     SetSpeed,
+    SetState,
     SetTarget,
     SetTau,
     SetTauVector,
@@ -469,6 +470,19 @@ class SimEngine:
                 if self._control.controller is None:
                     raise InvalidCommandError("no controller is running: choose a control mode first")
                 self._control.move_target(x, z)
+            case SetState(q=q, qd=qd):
+                low = self._params.min_length
+                if min(q[:3]) <= low:
+                    raise InvalidCommandError(
+                        f"state not set: section length {min(q[:3]):g} m is not above min_length = {low} m"
+                    )
+                self._y = np.array(q + qd, dtype=float)
+                self._partial_t = None
+                self._failure = None
+                self._control.start(self._control.controller)  # the reference restarts at the new state
+                # Recorded from the next sample on (a sample now could repeat the last one's time).
+                self._event("state set", q=list(q), qd=list(qd))
+                self._update_diagnostics(force=True)
             case SetControlGains(omega=omega, zeta=zeta):
                 self._control.set_gains(omega, zeta)
                 self._event("control gains", omega=omega, zeta=zeta)

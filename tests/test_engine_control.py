@@ -139,3 +139,35 @@ def test_choosing_a_law_while_the_controllers_compile_is_a_notice():
         eng.CONTROLLERS_COMPILING.clear()
     engine._apply(SetControlMode("joint_pd"))
     assert engine.snapshot().control_mode == "joint_pd"
+
+
+@pytest.mark.parametrize(
+    "q, qd, match",
+    [
+        ((0.3, 0.3, 0.3, 0.0, 0.0), (0.0,) * 6, "q must be 6"),
+        ((0.3, 0.3, math.nan, 0.0, 0.0, 0.0), (0.0,) * 6, "finite"),
+        ((0.3,) * 6, (0.0, 0.0, 0.0, 0.0, 0.0, 1e9), "magnitude"),
+        ((0.3,) * 6, "abcdef", "qd must be 6"),
+    ],
+)
+def test_set_state_checks_itself(q, qd, match):
+    from octarm_app.engine import SetState
+
+    with pytest.raises(InvalidCommandError, match=match):
+        SetState(q, qd)
+
+
+def test_set_state_below_min_length_is_refused_and_a_good_one_clears_a_stop():
+    from octarm_app.engine import SetState
+
+    engine = SimEngine(load_preset("octarm_interactive"))
+    with pytest.raises(InvalidCommandError, match="min_length"):
+        engine._apply(SetState((0.3, 0.005, 0.3, 0.0, 0.0, 0.0), (0.0,) * 6))
+    engine._fail("a test stop")
+    engine._apply(SetState((0.25, 0.3, 0.35, 0.5, -0.5, 1.0), (0.0, 0.01, 0.0, 0.0, 0.0, 0.0)))
+    snap = engine.snapshot()
+    assert snap.failure is None
+    np.testing.assert_array_equal(snap.q, [0.25, 0.3, 0.35, 0.5, -0.5, 1.0])
+    engine._apply(Step(0.1))
+    t = engine.trajectory().t
+    assert np.all(np.diff(t) > 0), "the recording's times still increase"

@@ -23,7 +23,7 @@ from ..trajectory import Trajectory
 from .scene import ArmScene
 
 DEFAULT_FPS = 30.0  # frames per second of the run's time
-MAX_FRAMES = 20_000  # a longer run is drawn at a lower frame rate
+MAX_FRAMES = 3_000  # a longer run is drawn at a lower frame rate (~9 kB a frame: 27 MB at most)
 
 
 def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:

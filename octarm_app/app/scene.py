@@ -19,6 +19,7 @@ SPLINE_SEGMENTS = 384  # Catmull-Rom segments (viser's default is only 20 for th
 RINGS_PER_SECTION = 24
 SECTION_COLORS = ((231, 111, 81), (42, 157, 143), (38, 70, 83))  # sections 1, 2, 3
 MIN_DRAWN_RADIUS = 0.002  # [m] a zero-radius arm is still drawn as a thin tube
+GHOST_OPACITY = 0.35  # a loaded run's arm, drawn beside the live one
 
 
 def motion_plane_lines(x_range=(-0.3, 1.5), z_range=(-0.9, 0.9), cell: float = 0.1) -> np.ndarray:
@@ -40,11 +41,71 @@ def _tip_wxyz(angle: float) -> np.ndarray:
 
 
 class ArmScene:
-    """The arm's nodes, created at pose q (radius [m]) and moved in place by `draw` / `update`."""
+    """The arm's nodes, created at pose q (radius [m]) and moved in place by `draw` / `update`.
 
-    def __init__(self, server: viser.ViserServer, q: np.ndarray, radius: float):
+    ``prefix`` names the nodes (``/arm``: the live arm); a ``ghost`` (a loaded
+    run) is translucent, without the motion plane, the base and the camera set-up.
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        q: np.ndarray,
+        radius: float,
+        prefix: str = "/arm",
+        ghost: bool = False,
+    ):
         scene = server.scene
+        self.prefix = prefix
         self._faces = tube_faces(RINGS_PER_SECTION)
+        opacity = GHOST_OPACITY if ghost else None
+        if not ghost:
+            self._surroundings(server)
+        self.spline = scene.add_spline_catmull_rom(
+            f"{prefix}/backbone",
+            backbone(q, BACKBONE_POINTS),
+            segments=SPLINE_SEGMENTS,
+            thickness=0.004,
+            color=(120, 120, 120) if ghost else (20, 20, 20),
+        )
+        xyz, heading = section_samples(q, RINGS_PER_SECTION)
+        radius = max(radius, MIN_DRAWN_RADIUS)
+        self.tubes = [
+            scene.add_mesh_simple(
+                f"{prefix}/section{i + 1}",
+                tube_vertices(xyz[i], heading[i], radius),
+                self._faces,
+                color=SECTION_COLORS[i],
+                opacity=opacity,
+                side="double",
+                cast_shadow=False,  # shadows cost most of a software-rendered frame
+                receive_shadow=False,
+            )
+            for i in range(3)
+        ]
+        x, z, angle = float(xyz[2, -1, 0]), float(xyz[2, -1, 2]), float(heading[2, -1])
+        self.tip = scene.add_frame(
+            f"{prefix}/tip", axes_length=0.06, axes_radius=0.004, position=(x, 0.0, z), wxyz=_tip_wxyz(angle)
+        )
+        if not ghost:
+            self._frame_camera(server, q)
+
+    def remove(self) -> None:
+        for node in (self.spline, *self.tubes, self.tip):
+            node.remove()
+
+    @property
+    def visible(self) -> bool:
+        return self.spline.visible
+
+    @visible.setter
+    def visible(self, value: bool) -> None:
+        for node in (self.spline, *self.tubes, self.tip):
+            node.visible = value
+
+    @staticmethod
+    def _surroundings(server: viser.ViserServer) -> None:
+        scene = server.scene
         scene.set_up_direction("+z")
         # The motion plane as plain line segments: viser's shader grid shades every pixel of
         # its plane, which dominates a software-rendered frame.
@@ -59,32 +120,6 @@ class ArmScene:
         scene.add_box(
             "/base", color=(120, 120, 120), dimensions=(0.02, 0.16, 0.16), position=(-0.01, 0.0, 0.0)
         )
-        self.spline = scene.add_spline_catmull_rom(
-            "/arm/backbone",
-            backbone(q, BACKBONE_POINTS),
-            segments=SPLINE_SEGMENTS,
-            thickness=0.004,
-            color=(20, 20, 20),
-        )
-        xyz, heading = section_samples(q, RINGS_PER_SECTION)
-        radius = max(radius, MIN_DRAWN_RADIUS)
-        self.tubes = [
-            scene.add_mesh_simple(
-                f"/arm/section{i + 1}",
-                tube_vertices(xyz[i], heading[i], radius),
-                self._faces,
-                color=SECTION_COLORS[i],
-                side="double",
-                cast_shadow=False,  # shadows cost most of a software-rendered frame
-                receive_shadow=False,
-            )
-            for i in range(3)
-        ]
-        x, z, angle = float(xyz[2, -1, 0]), float(xyz[2, -1, 2]), float(heading[2, -1])
-        self.tip = scene.add_frame(
-            "/arm/tip", axes_length=0.06, axes_radius=0.004, position=(x, 0.0, z), wxyz=_tip_wxyz(angle)
-        )
-        self._frame_camera(server, q)
 
     @staticmethod
     def _frame_camera(server: viser.ViserServer, q: np.ndarray) -> None:

@@ -30,6 +30,7 @@ from ..kernels.layout import K_TIP_ERROR, N_SAMPLE_COLUMNS, SAMPLE_Q, SAMPLE_T, 
 from ..preset import Preset
 from .controls import ControlPanel
 from .readouts import format_control, format_readouts, format_status
+from .runs import RunsPanel
 from .scene import SECTION_COLORS, ArmScene
 from .target import PATH_SECONDS, TargetControl
 
@@ -42,6 +43,7 @@ PLOT_WINDOW_SECONDS = 10.0  # [s] of simulated time shown in the plots
 PLOT_POINTS = 500  # points per series sent to the plots
 COMPILE_NOTICE_AFTER = 2.0  # [s] of warm-up before "compiling..." is printed (a cache load takes < 1 s)
 ERROR_NOTICE_SECONDS = 10.0  # [s] between two notices to the browsers about publisher errors
+OVERLAID = ("lengths", "curvatures")  # plots that also show a loaded run's values
 
 
 def _hex(rgb) -> str:
@@ -69,6 +71,7 @@ class ArmApp:
         self.scene = ArmScene(server, snap.q, snap.params.radius)
         self.controls = ControlPanel(server, engine, presets)
         self.target = TargetControl(server, self.controls.post_from, self.controls.notify)
+        self.runs = RunsPanel(server, engine, self.controls.post_from, self.controls.notify)
         gui = server.gui
         with gui.add_folder("Readouts"):
             self.readouts = gui.add_markdown(format_readouts(snap))
@@ -77,9 +80,14 @@ class ArmApp:
         with gui.add_folder("Plots"):
             self.plots = {
                 name: gui.add_uplot(
-                    data=(empty,) * 4,
+                    data=(empty,) * (7 if name in OVERLAID else 4),
                     series=({"label": "t [s]"},)  # pyright: ignore[reportArgumentType]  (viser's TypedDict)
-                    + tuple({"label": lab, "stroke": col, "width": 2} for lab, col in zip(labels, colors)),
+                    + tuple({"label": lab, "stroke": col, "width": 2} for lab, col in zip(labels, colors))
+                    + tuple(
+                        {"label": f"{lab} (run)", "stroke": col, "width": 1, "dash": [6, 4]}
+                        for lab, col in zip(labels, colors)
+                    )
+                    * (name in OVERLAID),
                     scales={"x": {"time": False}},
                     title=title,
                     aspect=1.8,
@@ -119,6 +127,7 @@ class ArmApp:
         with self.server.atomic():
             self.scene.update(snap)
             self.target.update(snap)
+            self.runs.update(snap)
         if snap.failure_seq != self._failure_seq:
             self._failure_seq = snap.failure_seq
             if snap.failure:
@@ -145,16 +154,28 @@ class ArmApp:
         tau = rows[:, SAMPLE_TAU]
         error = rows[:, N_SAMPLE_COLUMNS + K_TIP_ERROR]
         controlled = np.isfinite(error)  # NaN while the sliders drove the arm
+        ghost = self.runs.overlay(t, float(t[-1]))
+        if ghost is None:  # NaN: no line (uPlot skips points that are not numbers)
+            ghost = np.full_like(q, np.nan)
         with self.server.atomic():
-            self.plots["lengths"].data = (t, q[:, 0], q[:, 1], q[:, 2])
-            self.plots["curvatures"].data = (t, q[:, 3], q[:, 4], q[:, 5])
+            self.plots["lengths"].data = (t, q[:, 0], q[:, 1], q[:, 2], ghost[:, 0], ghost[:, 1], ghost[:, 2])
+            self.plots["curvatures"].data = (
+                t,
+                q[:, 3],
+                q[:, 4],
+                q[:, 5],
+                ghost[:, 3],
+                ghost[:, 4],
+                ghost[:, 5],
+            )
             self.plots["forces"].data = (t, tau[:, 0], tau[:, 1], tau[:, 2])
             self.plots["moments"].data = (t, tau[:, 3], tau[:, 4], tau[:, 5])
             self.plots["tip_error"].data = (t[controlled], 1e3 * error[controlled])
             self.target.update_path(self.engine.recent(PATH_SECONDS))
 
     def publish_readouts(self, snap: eng.Snapshot) -> None:
-        self.readouts.content = format_readouts(snap)
+        run = self.runs.readout(snap)
+        self.readouts.content = format_readouts(snap) + (f"\n| loaded run | {run} |" if run else "")
         self.controls.status.content = format_status(snap)
         self.controls.control_status.content = format_control(snap)
         self.controls.recording.content = f"{snap.recorded:,} samples recorded"

@@ -1,0 +1,133 @@
+"""The Runs folder (`app.runs.RunsPanel`) on a real viser server, its callbacks fed events directly:
+loading, refusing bad files, scrubbing, locking to live time, starting live from a run, removing."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import viser
+
+from octarm_app import engine as eng
+from octarm_app import load_preset, simulate_preset
+from octarm_app.app.runs import MAX_RUNS, RunsPanel, display_name
+from octarm_app.io.trajectory_csv import csv_bytes
+
+
+class Client:
+    def __init__(self):
+        self.notes = []
+
+    def add_notification(self, title, body, **kw):
+        self.notes.append((title, body))
+
+
+@pytest.fixture
+def panel():
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    engine = eng.SimEngine(load_preset("octarm_interactive"))
+    applied = []
+
+    def post(event, command):
+        applied.append(command)
+        engine._apply(command)
+
+    def notify(client, title, body):
+        client.add_notification(title, body)
+
+    yield RunsPanel(server, engine, post, notify), engine, applied
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
+
+
+def upload(panel: RunsPanel, name: str, content: bytes, client=None):
+    client = client or Client()
+    event = SimpleNamespace(
+        client=client, target=SimpleNamespace(value=SimpleNamespace(name=name, content=content))
+    )
+    panel._on_upload(event)
+    return client
+
+
+@pytest.fixture(scope="module")
+def run():
+    return simulate_preset(load_preset("vertical_gravity"), t_end=1.0)
+
+
+def test_a_loaded_run_is_drawn_at_the_time_chosen(panel, run):
+    p, engine, _ = panel
+    client = upload(p, "gravity.csv", csv_bytes(run))
+    assert client.notes == [] and len(p.runs) == 1
+    loaded = p.runs[0]
+    np.testing.assert_array_equal(loaded.traj.q, run.q)
+    loaded.slider.value = 0.5  # the browser scrubs
+    p._on_scrub(SimpleNamespace(client=client), loaded)
+    p.update(engine.snapshot())
+    i = int(np.searchsorted(run.t, 0.5, side="right")) - 1
+    tip = loaded.ghost.spline.points[-1]
+    assert tip[0] == pytest.approx(run.tip[i, 0], abs=1e-6) and tip[2] == pytest.approx(
+        run.tip[i, 1], abs=1e-6
+    )
+    overlay = p.overlay(np.array([0.0, 1.0]), 1.0)
+    np.testing.assert_allclose(overlay[-1], run.q[i], atol=1e-12)  # the plots' window ends at its time
+    assert "live tip - run tip" in p.readout(engine.snapshot())
+
+
+def test_locked_runs_follow_live_time_and_start_live_sets_the_state(panel, run):
+    p, engine, applied = panel
+    upload(p, "gravity.csv", csv_bytes(run))
+    loaded = p.runs[0]
+    loaded.lock.value = True
+    engine._apply(eng.Step(0.3))
+    p.update(engine.snapshot())
+    assert loaded.run_t == pytest.approx(engine.snapshot().t)
+    p._on_start_live(SimpleNamespace(client=Client()), loaded)
+    i = loaded.index_at(loaded.run_t)
+    assert isinstance(applied[-1], eng.SetState)
+    np.testing.assert_array_equal(engine.snapshot().q, run.q[i])
+    np.testing.assert_array_equal(engine.snapshot().qd, run.qd[i])
+
+
+def test_bad_files_change_nothing_and_say_why(panel):
+    p, _, _ = panel
+    client = upload(p, "bad.csv", b"t,d1,d2,d3,k1,k2,k3\n0,0.3,0.3,0.3,0,0,0\n0.1,x,0.3,0.3,0,0,0\n")
+    assert p.runs == []
+    assert client.notes and "line 3, column d1" in client.notes[0][1]
+    client = upload(p, "../../etc/passwd\n\x00", b"")
+    assert p.runs == [] and "empty file" in client.notes[0][1]
+    assert display_name("../../etc/passwd\n\x00") == "../../etc/passwd"  # shown as text, never opened
+
+
+def test_at_most_max_runs_and_remove(panel, run):
+    p, _, _ = panel
+    data = csv_bytes(run)
+    for _ in range(MAX_RUNS):
+        upload(p, "r.csv", data)
+    client = upload(p, "one more.csv", data)
+    assert len(p.runs) == MAX_RUNS and "remove one first" in client.notes[0][1]
+    p._on_remove(SimpleNamespace(client=client), p.runs[0])
+    assert len(p.runs) == MAX_RUNS - 1
+
+
+def test_save_recording_downloads_the_live_run_as_a_viser_file(panel):
+    from test_replay import backbone_frames
+
+    from octarm_app.model import backbone
+
+    p, engine, _ = panel
+    client = Client()
+    sent = []
+    client.send_file_download = lambda name, data, save_immediately=False: sent.append((name, data))
+    p._on_save(SimpleNamespace(client=client))
+    assert sent == [] and "nothing recorded" in client.notes[0][1]
+    engine._apply(eng.Step(0.5))
+    p._on_save(SimpleNamespace(client=client))
+    ((name, data),) = sent
+    assert name.endswith(".viser")
+    _, frames = backbone_frames(data)
+    q_end = engine.trajectory().q[-1]
+    np.testing.assert_allclose(frames[-1][1], backbone(q_end, frames[-1][1].shape[0]), atol=1e-6)
