@@ -63,3 +63,44 @@ def test_uploaded_run_scrubbed_to_its_end_shows_its_last_pose(browser, running_a
         last["tip_z"], abs=1e-6
     )
     assert "live tip - run tip" in page.inner_text("body")
+
+
+def test_a_rendered_recording_plays_in_viser_s_static_client(browser, tmp_path):
+    """`octarm-app render`'s .viser file, served beside viser's own static client
+    (``?playbackPath=``), plays the run to its last pose in a real browser."""
+    import functools
+    import http.server
+    import shutil
+    import threading
+    from pathlib import Path
+
+    import viser
+
+    from octarm_app.app.recording import record_run
+    from octarm_app.model import backbone
+
+    run = simulate_preset(load_preset("straight_start"), t_end=1.5)
+    site = tmp_path / "site"
+    shutil.copytree(Path(viser.__file__).parent / "client" / "build", site)
+    (site / "run.viser").write_bytes(record_run(run).serialize())
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    try:
+        page = browser.new_page(viewport={"width": 1000, "height": 700})
+        page.goto(f"http://127.0.0.1:{httpd.server_address[1]}/?playbackPath=run.viser")
+        page.wait_for_function(
+            "window.__viserSceneTree?.getState()['/arm/backbone'] !== undefined", timeout=60_000
+        )
+        deadline = time.monotonic() + 30
+        error = np.inf
+        while time.monotonic() < deadline:
+            points = page.evaluate("window.__viserSceneTree.getState()['/arm/backbone'].message.props.points")
+            drawn = np.asarray(points, dtype=float).reshape(-1, 3)
+            error = float(np.abs(drawn - backbone(run.q[-1], drawn.shape[0])).max())
+            if error < 1e-6:
+                break
+            time.sleep(0.3)
+        assert error < 1e-6, f"the played recording never reached the run's last pose (off by {error:.3g} m)"
+    finally:
+        httpd.shutdown()

@@ -15,6 +15,7 @@ from octarm_app import engine as eng
 from octarm_app import load_preset, simulate_preset
 from octarm_app.app.runs import MAX_RUNS, RunsPanel, display_name
 from octarm_app.io.trajectory_csv import csv_bytes
+from octarm_app.model import backbone
 
 
 class Client:
@@ -115,8 +116,6 @@ def test_at_most_max_runs_and_remove(panel, run):
 
 def test_save_recording_downloads_the_live_run_as_a_viser_file(panel):
     from test_replay import backbone_frames
-
-    from octarm_app.model import backbone
 
     p, engine, _ = panel
     client = Client()
