@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 from test_browser import CHROMIUM, backbone_points, open_app
+from test_browser import browser as browser  # the fixture: one Chromium per test
 
 pytestmark = [
     pytest.mark.browser,
@@ -25,16 +26,6 @@ sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright pac
 
 PLANE_HANDLE_RGB = np.array([120, 216, 155])  # three.js TransformControls' x-z plane handle (y axis colour)
 TARGET_TEXT = re.compile(r"target \(([+-][0-9.]+), ([+-][0-9.]+)\) m")
-
-
-@pytest.fixture
-def browser():
-    from test_browser import CHROMIUM_ARGS
-
-    with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 def shown_target(page) -> tuple[float, float] | None:

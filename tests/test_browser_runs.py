@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 from test_browser import CHROMIUM, open_app
+from test_browser import browser as browser  # the fixture: one Chromium per test
 
 from octarm_app import load_preset, simulate_preset
 from octarm_app.io.trajectory_csv import read_trajectory_csv, write_trajectory
@@ -23,16 +24,6 @@ pytestmark = [
 sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright package is not installed")
 
 GHOST = "/runs/run1/backbone"
-
-
-@pytest.fixture
-def browser():
-    from test_browser import CHROMIUM_ARGS
-
-    with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 def test_uploaded_run_scrubbed_to_its_end_shows_its_last_pose(browser, running_app, tmp_path):

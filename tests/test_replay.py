@@ -17,7 +17,7 @@ import msgspec
 import numpy as np
 import pytest
 import zstandard
-from viser.infra._messages import is_binary_placeholder
+from viser_ws import restore_arrays
 
 from octarm_app import load_preset, simulate_preset
 from octarm_app.app import recording
@@ -55,16 +55,7 @@ def decode_recording(data: bytes) -> tuple[float, list[tuple[float, dict]]]:
         buffers.append(inner[offset : offset + size])
         offset += size
 
-    def restore(obj):
-        if is_binary_placeholder(obj):
-            return np.frombuffer(buffers[obj["__binary_index"]], dtype=np.dtype(obj["dtype"]))
-        if isinstance(obj, dict):
-            return {k: restore(v) for k, v in obj.items()}
-        if isinstance(obj, list):
-            return [restore(v) for v in obj]
-        return obj
-
-    return payload["durationSeconds"], [(t, restore(m)) for t, m in payload["messages"]]
+    return payload["durationSeconds"], [(t, restore_arrays(m, buffers)) for t, m in payload["messages"]]
 
 
 def backbone_frames(data: bytes) -> tuple[float, list[tuple[float, np.ndarray]]]:

@@ -64,16 +64,18 @@ def decode_frame(frame: bytes) -> list[dict]:
         buffers.append(frame[offset : offset + size])
         offset += size
 
-    def restore(obj):
-        if is_binary_placeholder(obj):
-            return np.frombuffer(buffers[obj["__binary_index"]], dtype=np.dtype(obj["dtype"]))
-        if isinstance(obj, dict):
-            return {k: restore(v) for k, v in obj.items()}
-        if isinstance(obj, list):
-            return [restore(v) for v in obj]
-        return obj
+    return [restore_arrays(d, buffers) for d in payload["messages"]]
 
-    return [restore(d) for d in payload["messages"]]
+
+def restore_arrays(obj, buffers: list):
+    """``obj`` with viser's binary placeholders replaced by the numpy arrays they stand for."""
+    if is_binary_placeholder(obj):
+        return np.frombuffer(buffers[obj["__binary_index"]], dtype=np.dtype(obj["dtype"]))
+    if isinstance(obj, dict):
+        return {k: restore_arrays(v, buffers) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [restore_arrays(v, buffers) for v in obj]
+    return obj
 
 
 def message_from_dict(mapping: dict) -> vm.Message:
