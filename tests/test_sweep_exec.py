@@ -146,9 +146,13 @@ def test_resume_after_sigterm_and_sigkill_equals_an_uninterrupted_run(tmp_path):
     assert done.returncode == 0, done.stderr
     assert all((out / CHUNKS / name).stat().st_mtime_ns == t for name, t in before.items())
 
-    # An uninterrupted run of the same sweep gives the same files, but for the wall times.
+    # An uninterrupted run of the same sweep gives the same files, but for the wall times. It runs
+    # through the command line too: this test's own process may have linked the other build of
+    # the fastmath arm_terms before importing the sweeps (docs/sweeps.md, "Results do not depend").
     fresh = tmp_path / "fresh"
-    run_sweep(spec, fresh, workers=2)
+    whole = [*cli_command(), "sweep", str(spec_path), "-o", str(fresh), "--workers", "2", "--no-progress"]
+    done = subprocess.run(whole, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
     resumed = pq.read_table(out / SUMMARY)
     assert comparable(resumed).equals(comparable(pq.read_table(fresh / SUMMARY)))
     assert resumed.column("run").to_pylist() == list(range(spec.n_runs))
