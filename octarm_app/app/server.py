@@ -145,10 +145,11 @@ class ArmApp:
         return snap
 
     def publish_plots(self) -> None:
-        rows = self.engine.recent(PLOT_WINDOW_SECONDS)
-        if rows.shape[0] < 2:
+        recent = self.engine.recent(PLOT_WINDOW_SECONDS)
+        if recent.shape[0] < 2:
             return
-        rows = rows[:: max(1, rows.shape[0] // PLOT_POINTS)]
+        path = recent[recent[:, SAMPLE_T] >= recent[-1, SAMPLE_T] - PATH_SECONDS]  # the tip's, undecimated
+        rows = recent[:: max(1, recent.shape[0] // PLOT_POINTS)]
         t = rows[:, SAMPLE_T]
         q = rows[:, SAMPLE_Q]
         tau = rows[:, SAMPLE_TAU]
@@ -171,7 +172,7 @@ class ArmApp:
             self.plots["forces"].data = (t, tau[:, 0], tau[:, 1], tau[:, 2])
             self.plots["moments"].data = (t, tau[:, 3], tau[:, 4], tau[:, 5])
             self.plots["tip_error"].data = (t[controlled], 1e3 * error[controlled])
-            self.target.update_path(self.engine.recent(PATH_SECONDS))
+            self.target.update_path(path)
 
     def publish_readouts(self, snap: eng.Snapshot) -> None:
         run = self.runs.readout(snap)
