@@ -209,11 +209,6 @@ def make_controller(kind: str, **fields) -> Controller:
     return CONTROLLER_CLASSES[kind](**fields)
 
 
-def specific(controller: Controller) -> Controller:
-    """The controller as an instance of its kind's class (a `Controller` becomes e.g. `TipImpedance`)."""
-    return controller.replace()
-
-
 def control_vector(controller: Controller, params: ArmParams, q0, tau_limit=None) -> np.ndarray:
     """The flat parameter vector (`layout.C_*`) of ``controller`` for this arm.
 

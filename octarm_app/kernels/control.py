@@ -68,6 +68,7 @@ from .layout import (
     K_OUT_OF_REACH,
     K_REF,
     K_SATURATED,
+    K_TARGET,
     K_TIP_ERROR,
     KIND_CONSTANT,
     N_COLS,
@@ -383,8 +384,8 @@ def control_torque(t, y, pvec, cvec, cstate, tau, row):
             qr[j] += beta * (q[j] - qr[j])
             qrd[j] += beta * (qd[j] - qrd[j])
     cstate[S_T_SAT] = cstate[S_T]
-    row[0] = tx
-    row[1] = tz
+    row[K_TARGET.start] = tx
+    row[K_TARGET.start + 1] = tz
     for j in range(N_DOF):
         row[K_REF.start + j] = qr[j]
     row[K_TIP_ERROR] = err
