@@ -29,7 +29,7 @@ WORKDIR /home/octarm
 
 # Warm the Numba cache as the user that runs the app: the live app's kernels,
 # then the command-line paths (RK4 and adaptive runs, the model checks).
-RUN python -c "from octarm_app.engine import warm_up; warm_up()" \
+RUN python -c "from octarm_app.live.engine import warm_up; warm_up()" \
  && octarm-app check octarm_interactive --t-end 0.2 --no-progress \
  && octarm-app check paper_step_extension --t-end 0.2 --method adaptive --no-progress \
  && octarm-app presets

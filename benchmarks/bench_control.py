@@ -43,14 +43,14 @@ from common import (
 )
 from numba import njit
 
-from octarm_app import engine as eng
 from octarm_app import simulate
-from octarm_app.control import Circle, ComputedTorque, JointPD, TipImpedance, control_vector, new_state
+from octarm_app.core.control import Circle, ComputedTorque, JointPD, TipImpedance, control_vector, new_state
 from octarm_app.io.presets import load_preset
 from octarm_app.kernels import layout
 from octarm_app.kernels.arm import forward_dynamics_kernel
 from octarm_app.kernels.control import control_torque
 from octarm_app.kernels.kinematics import tip_bias_acceleration, tip_jacobian
+from octarm_app.live import engine as eng
 
 LAWS = (JointPD, ComputedTorque, TipImpedance)
 CIRCLE = Circle(center=(0.8, 0.15), radius=0.05, period=5.0)

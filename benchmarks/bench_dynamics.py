@@ -250,7 +250,11 @@ def bench_integrators(table: Table, repeats: int) -> dict:
     stats = np.zeros(3, dtype=np.int64)
 
     def dp54(grid):
-        h_init, h_min, max_steps = 1e-3 * T_END, 1e-14 * T_END, 10_000_000  # as `simulate` sets them
+        h_init, h_min, max_steps = (
+            kint.first_step(0.0, T_END),
+            kint.min_step(T_END),
+            10_000_000,
+        )  # as `simulate`
         return kint.dp54_integrate(
             y0, grid, breaks, pvec, table_tau, ADAPTIVE_RTOL, 1e-10, h_init, h_min, max_steps,
             out_y, out_tau, stats,

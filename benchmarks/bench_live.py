@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-clients", action="store_true", help="skip table 4")
     args = parser.parse_args(argv)
 
-    from octarm_app import engine as eng
+    from octarm_app.live import engine as eng
 
     found = versions("numpy", "numba", "viser", "octarm_app", "psutil")  # first: without psutil, fail now
     load_start, started = load_average(), time.monotonic()

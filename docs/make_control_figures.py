@@ -25,7 +25,7 @@ COLORS = {"tip impedance": "#d62728", "computed torque": "#1f77b4", "joint PD": 
 
 def runs() -> dict[str, dict[str, np.ndarray]]:
     from octarm_app import simulate
-    from octarm_app.control import ComputedTorque, JointPD
+    from octarm_app.core.control import ComputedTorque, JointPD
     from octarm_app.io.presets import load_preset
     from octarm_app.io.trajectory_csv import read_trajectory_csv
 

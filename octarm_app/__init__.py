@@ -9,10 +9,8 @@ in MODEL.md (see docs/model.md). Kernels are Numba-compiled; the browser app
 from typing import TYPE_CHECKING
 
 from ._version import __version__
-from .control import Circle, ComputedTorque, Controller, JointPD, TipImpedance
-from .io.presets import load_preset
-from .io.trajectory_csv import write_trajectory
-from .model import (
+from .core.control import Circle, ComputedTorque, Controller, JointPD, TipImpedance
+from .core.model import (
     backbone,
     bias_forces,
     coriolis_matrix,
@@ -23,11 +21,13 @@ from .model import (
     mass_matrix_derivatives,
     tip_pose,
 )
-from .params import MIN_SECTION_LENGTH, ArmParams
-from .preset import Preset
-from .schedule import Schedule, Segment
-from .simulate import simulate, simulate_preset
-from .trajectory import SimulationError, Trajectory
+from .core.params import MIN_SECTION_LENGTH, ArmParams
+from .core.preset import Preset
+from .core.schedule import Schedule, Segment
+from .core.trajectory import SimulationError, Trajectory
+from .io.presets import load_preset
+from .io.trajectory_csv import write_trajectory
+from .sim.simulate import simulate, simulate_preset
 
 if TYPE_CHECKING:
     from .app.recording import show

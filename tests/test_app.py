@@ -55,9 +55,9 @@ def test_non_loopback_host_warns(monkeypatch, capsys):
 
 def test_readouts_show_state_and_checks():
     """The readout table names the quantities with units and shows the failure message when paused."""
-    from octarm_app import engine as eng
     from octarm_app.app.readouts import format_readouts
     from octarm_app.io.presets import load_preset
+    from octarm_app.live import engine as eng
 
     e = eng.SimEngine(load_preset("octarm_interactive"))
     snap = e.snapshot()

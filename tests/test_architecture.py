@@ -1,4 +1,4 @@
-"""The package's imports run one way: kernels -> data -> model -> simulate -> io -> sweeps -> engine -> app
+"""The package's imports run one way, folder by folder: kernels -> core -> sim -> io -> sweeps -> live -> app
 -> cli.
 
 Read from the source with `ast` (nothing is imported): every import of a
@@ -18,32 +18,11 @@ PACKAGE = Path(__file__).resolve().parent.parent / "octarm_app"
 # Layers, bottom first; a module may import its own layer and those below.
 LAYERS = (
     ("kernels", ("octarm_app.kernels",)),
-    (
-        "data",
-        (
-            "octarm_app._version",
-            "octarm_app.params",
-            "octarm_app.schedule",
-            "octarm_app.inputs",
-            "octarm_app.trajectory",
-            "octarm_app.control",
-            "octarm_app.preset",
-        ),
-    ),
-    ("model", ("octarm_app.model", "octarm_app.checks")),
-    ("simulate", ("octarm_app.simulate",)),
+    ("core", ("octarm_app._version", "octarm_app.core")),
+    ("sim", ("octarm_app.sim",)),
     ("io", ("octarm_app.io",)),
     ("sweeps", ("octarm_app.sweeps",)),
-    (
-        "engine",
-        (
-            "octarm_app.recorder",
-            "octarm_app.commands",
-            "octarm_app.pacing",
-            "octarm_app.live_control",
-            "octarm_app.engine",
-        ),
-    ),
+    ("live", ("octarm_app.live",)),
     ("app", ("octarm_app.app",)),
     ("cli", ("octarm_app.cli", "octarm_app.__main__")),
     ("package", ("octarm_app",)),  # the root's public API may gather from every layer
@@ -189,15 +168,15 @@ def test_imports_run_one_way_without_cycles():
 def test_the_checker_sees_violations():
     """The rules bite: an upward import and a cycle in a made-up graph are both reported."""
     graph = {
-        "octarm_app.params": {"octarm_app.app.server"},  # data importing the UI
-        "octarm_app.app.server": {"octarm_app.engine"},
-        "octarm_app.engine": {"octarm_app.commands"},
-        "octarm_app.commands": {"octarm_app.engine"},  # a cycle within one layer
+        "octarm_app.core.params": {"octarm_app.app.server"},  # core importing the UI
+        "octarm_app.app.server": {"octarm_app.live.engine"},
+        "octarm_app.live.engine": {"octarm_app.live.commands"},
+        "octarm_app.live.commands": {"octarm_app.live.engine"},  # a cycle within one layer
     }
-    assert against_layers(graph) == ["octarm_app.params (data) imports octarm_app.app.server (app)"]
-    assert [set(c) for c in find_cycles(graph)] == [{"octarm_app.commands", "octarm_app.engine"}]
-    node = ast.parse("from .app import server\n").body[0]
-    assert _resolve("octarm_app.params", False, node) == ["octarm_app.app"]
-    assert _resolve("octarm_app.io.presets", False, ast.parse("from .. import params\n").body[0]) == [
-        "octarm_app.params"
+    assert against_layers(graph) == ["octarm_app.core.params (core) imports octarm_app.app.server (app)"]
+    assert [set(c) for c in find_cycles(graph)] == [{"octarm_app.live.commands", "octarm_app.live.engine"}]
+    node = ast.parse("from ..app import server\n").body[0]
+    assert _resolve("octarm_app.core.params", False, node) == ["octarm_app.app"]
+    assert _resolve("octarm_app.io.presets", False, ast.parse("from .. import core\n").body[0]) == [
+        "octarm_app.core"
     ]

@@ -68,7 +68,7 @@ def test_a_rendered_recording_plays_in_viser_s_static_client(browser, tmp_path):
     import viser
 
     from octarm_app.app.recording import record_run
-    from octarm_app.model import backbone
+    from octarm_app.core.model import backbone
 
     run = simulate_preset(load_preset("straight_start"), t_end=1.5)
     site = tmp_path / "site"

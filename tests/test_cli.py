@@ -21,7 +21,7 @@ import pytest
 from octarm_app import cli
 from octarm_app.io.presets import DEFAULT_PRESET, load_preset, preset_dir, preset_names
 from octarm_app.io.trajectory_csv import COLUMNS, read_trajectory_csv, trajectory_table
-from octarm_app.simulate import simulate_preset
+from octarm_app.sim.simulate import simulate_preset
 from octarm_app.sweeps import sweep_names
 
 SUBCOMMANDS = ("serve", "presets", "simulate", "check", "verify", "sweep")

@@ -2,7 +2,7 @@
 
 Kinematics: J(q) and J'(q) q' (`kernels.kinematics`) against 4th-order
 central differences of the tip pose and of J q', over random states that
-include the straight arm. Closed loops (`octarm_app.control`, run through
+include the straight arm. Closed loops (`octarm_app.core.control`, run through
 `simulate`): convergence to random reachable targets, the Lyapunov function
 of joint PD, torque limits, targets out of reach, tracking of a circle, and
 independence of how the run is chunked or integrated.
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from octarm_app import simulate, tip_pose
-from octarm_app.control import (
+from octarm_app.core.control import (
     Circle,
     ComputedTorque,
     Controller,
@@ -23,12 +23,12 @@ from octarm_app.control import (
     control_vector,
     default_length_range,
 )
+from octarm_app.core.model import mass_matrix
+from octarm_app.core.params import FieldError
 from octarm_app.io.presets import load_preset, preset_names
 from octarm_app.kernels import layout
 from octarm_app.kernels.kinematics import tip_bias_acceleration, tip_jacobian
-from octarm_app.model import mass_matrix
-from octarm_app.params import FieldError
-from octarm_app.simulate import preset_inputs, simulate_preset
+from octarm_app.sim.simulate import preset_inputs, simulate_preset
 
 LAWS = (JointPD, ComputedTorque, TipImpedance)
 FD_STEP = 1e-4
@@ -250,7 +250,7 @@ def test_preset_controller_drives_the_run_and_the_csv(tmp_path):
 @pytest.mark.parametrize("preset", preset_names())
 def test_every_gain_the_app_offers_keeps_every_shipped_arm_in_its_domain(preset):
     """The corners of the Control folder's sliders (bandwidth 1-100 rad/s, damping ratio 0.1-3)."""
-    from octarm_app.inputs import CONTROL_OMEGA, CONTROL_ZETA
+    from octarm_app.live.inputs import CONTROL_OMEGA, CONTROL_ZETA
 
     p = load_preset(preset)
     for law in LAWS:

@@ -18,10 +18,10 @@ import pytest
 import viser
 from viser_ws import ViserClient
 
-import octarm_app.engine
+import octarm_app.live.engine
 from octarm_app.app.server import ArmApp, app_presets
-from octarm_app.engine import SimEngine
 from octarm_app.io.presets import load_preset
+from octarm_app.live.engine import SimEngine
 
 N_CLIENTS = 5
 RACE_SECONDS = 5.0
@@ -73,7 +73,7 @@ def live_app():
     """The real app (server, engine, publisher thread) in this process."""
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     preset = load_preset("octarm_interactive")
-    octarm_app.engine.warm_up()
+    octarm_app.live.engine.warm_up()
     engine = SimEngine(preset)
     app = ArmApp(server, engine, app_presets(preset))
     engine.start()

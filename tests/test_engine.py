@@ -11,9 +11,9 @@ import time
 import numpy as np
 import pytest
 
-from octarm_app import engine as eng
 from octarm_app.io.presets import load_preset
 from octarm_app.kernels.layout import SAMPLE_T as COL_T
+from octarm_app.live import engine as eng
 
 
 @pytest.fixture(scope="module")
@@ -356,7 +356,7 @@ def test_export_of_a_full_ring_survives_overwrites(preset):
 
 def test_pacer_follows_wall_time_and_resynchronises_after_a_stall():
     """Samples due = speed x wall time / dt; more than max_lag behind drops the backlog, once."""
-    from octarm_app.pacing import Pacer
+    from octarm_app.live.pacing import Pacer
 
     dt = 1.0 / 1024  # binary fractions: the counts below are exact
     pacer = Pacer(dt=dt, max_lag=0.25, max_due=1000, window=1.0)
@@ -385,9 +385,9 @@ import json
 from numba.core.registry import CPUDispatcher
 import octarm_app.kernels.arm as arm, octarm_app.kernels.integrators as ki
 import octarm_app.kernels.control as kc, octarm_app.kernels.kinematics as kk
-from octarm_app import engine as eng
+from octarm_app.live import engine as eng
 from octarm_app.io.presets import list_presets
-from octarm_app.model import backbone, section_samples
+from octarm_app.core.model import backbone, section_samples
 
 def signatures():
     return {f"{m.__name__}.{n}": len(f.signatures) for m in (arm, ki, kc, kk) for n in dir(m)

@@ -2,7 +2,7 @@
 
 For each shipped preset the app offers, and each corner of mass x radius x
 stiffness x damping x torques (all six at +max, all at -max) of the box
-declared in `octarm_app.inputs`, with gravity at a corner too, the engine
+declared in `octarm_app.live.inputs`, with gravity at a corner too, the engine
 integrates up to `SIM_SECONDS` of simulated time, or `WALL_SECONDS` of wall
 time where a corner is so stiff that it runs slower than that. The only stop
 allowed is the physical one, a section reaching its minimum length; a
@@ -20,10 +20,10 @@ import time
 import numpy as np
 import pytest
 
-from octarm_app import engine as eng
-from octarm_app import inputs
 from octarm_app.app.server import app_presets
 from octarm_app.io.presets import load_preset
+from octarm_app.live import engine as eng
+from octarm_app.live import inputs
 
 SIM_SECONDS = 2.0  # [s] simulated per corner
 WALL_SECONDS = 2.0  # [s] of wall time at most per corner

@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 
 from octarm_app import simulate
-from octarm_app.control import TipImpedance
-from octarm_app.engine import (
+from octarm_app.core.control import TipImpedance
+from octarm_app.core.model import tip_pose
+from octarm_app.io.presets import load_preset
+from octarm_app.io.trajectory_csv import CONTROLLED_COLUMNS
+from octarm_app.kernels import layout
+from octarm_app.live.engine import (
     LIVE_ATOL,
     LIVE_RTOL,
     InvalidCommandError,
@@ -21,10 +25,6 @@ from octarm_app.engine import (
     SimEngine,
     Step,
 )
-from octarm_app.io.presets import load_preset
-from octarm_app.io.trajectory_csv import CONTROLLED_COLUMNS
-from octarm_app.kernels import layout
-from octarm_app.model import tip_pose
 
 
 @pytest.mark.parametrize(
@@ -125,7 +125,7 @@ def test_gains_follow_and_preset_controller_returns_on_reset():
 
 def test_choosing_a_law_while_the_controllers_compile_is_a_notice():
     """The app compiles the controllers after the arm is live; a law chosen meanwhile waits, with a notice."""
-    from octarm_app import engine as eng
+    from octarm_app.live import engine as eng
 
     engine = SimEngine(load_preset("octarm_interactive"))
     eng.CONTROLLERS_COMPILING.set()
@@ -151,14 +151,14 @@ def test_choosing_a_law_while_the_controllers_compile_is_a_notice():
     ],
 )
 def test_set_state_checks_itself(q, qd, match):
-    from octarm_app.engine import SetState
+    from octarm_app.live.engine import SetState
 
     with pytest.raises(InvalidCommandError, match=match):
         SetState(q, qd)
 
 
 def test_set_state_below_min_length_is_refused_and_a_good_one_clears_a_stop():
-    from octarm_app.engine import SetState
+    from octarm_app.live.engine import SetState
 
     engine = SimEngine(load_preset("octarm_interactive"))
     with pytest.raises(InvalidCommandError, match="min_length"):

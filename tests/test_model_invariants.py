@@ -642,14 +642,14 @@ def test_mirror_symmetry(q, errlog):
 
 
 def test_checks_skew_residual_on_a_coiled_state(errlog):
-    """octarm_app.checks.skew_residual is < 1e-7 at a state with a strongly bent short section.
+    """octarm_app.core.checks.skew_residual is < 1e-7 at a state with a strongly bent short section.
 
     Regression (fails on commit 10c0f54 and earlier): its FD step was scaled by max|q| across lengths
     and curvatures, so with k_2 = -48 /m it reported 1.7e-5 here for an exactly
     skew M' - 2V (test_mdot_minus_2v_is_skew_symmetric). Its docstring states an
     FD error ~1e-10; tolerance 1e-7.
     """
-    from octarm_app.checks import skew_residual
+    from octarm_app.core.checks import skew_residual
 
     p = oa.ArmParams(mass=1.0, radius=0.05)
     q = np.array([0.845, 0.0888, 0.573, 0.922, -48.06, -9.925])
@@ -666,7 +666,7 @@ def test_checks_skew_residual_small_everywhere(data, q, p, errlog):
     third derivative relative to the first (<= ~1e2, see FD_TOL): <= ~2e-9, and
     rounding ~eps / 1e-5 ~ 2e-11. Tolerance 1e-7.
     """
-    from octarm_app.checks import skew_residual
+    from octarm_app.core.checks import skew_residual
 
     qd = data.draw(velocities(q))
     errlog.check("checks.skew_residual, random states (rel)", skew_residual(q, qd, p), 1e-7)

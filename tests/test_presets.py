@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from octarm_app import ArmParams, Schedule, Segment, generalized_forces, simulate, simulate_preset
-from octarm_app.checks import check_trajectory
+from octarm_app.core.checks import check_trajectory
 from octarm_app.io.presets import (
     DEFAULT_PRESET,
     MAX_MAGNITUDE,
@@ -24,7 +24,7 @@ from octarm_app.io.presets import (
     preset_dir,
     preset_names,
 )
-from octarm_app.simulate import MAX_SAMPLES, _time_grid
+from octarm_app.sim.simulate import MAX_SAMPLES, _time_grid
 
 SHIPPED = {
     "paper_step_extension",
@@ -497,7 +497,7 @@ def test_an_integer_too_long_for_python_is_a_preset_error(tmp_path):
 
 
 def test_max_samples_is_5_million_and_documented():
-    module = sys.modules["octarm_app.simulate"]  # the package rebinds the name to the function
+    module = sys.modules["octarm_app.sim.simulate"]  # the package rebinds the name to the function
 
     assert MAX_SAMPLES == 5_000_000
     for doc in (module.__doc__, simulate.__doc__):

@@ -22,10 +22,10 @@ from viser_ws import restore_arrays
 from octarm_app import load_preset, simulate_preset
 from octarm_app.app import recording
 from octarm_app.cli import EXIT_OK, EXIT_USAGE, main
+from octarm_app.core.model import backbone
 from octarm_app.io import run_csv
 from octarm_app.io.run_csv import RunFileError, read_run, sidecar_params
 from octarm_app.io.trajectory_csv import csv_bytes, write_trajectory
-from octarm_app.model import backbone
 
 BACKBONE = "/arm/backbone"
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import viser
 
-from octarm_app import engine as eng
 from octarm_app import load_preset, simulate_preset
 from octarm_app.app.runs import MAX_RUNS, RunsPanel, display_name
+from octarm_app.core.model import backbone
 from octarm_app.io.trajectory_csv import csv_bytes
-from octarm_app.model import backbone
+from octarm_app.live import engine as eng
 
 
 class Client:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import viser
 
-from octarm_app import engine as eng
 from octarm_app.app.scene import ArmScene
 from octarm_app.io.presets import load_preset
+from octarm_app.live import engine as eng
 
 LENGTHS = (0.3, 0.25, 0.4)  # [m]
 HEADINGS = (0.0, 0.4, -1.3, 2.9, -5.0)  # tip headings [rad], beyond +-pi too

@@ -490,13 +490,13 @@ def test_progress_callback(method):
 
 
 def test_check_trajectory_reports_model_checks(errlog):
-    """octarm_app.checks.check_trajectory on a damped, forced run: det M > 0, lengths, energy balance.
+    """octarm_app.core.checks.check_trajectory on a damped, forced run: det M > 0, lengths, energy balance.
 
     Its energy balance uses the trapezoidal rule (error <= T h^2 max|P''| / 12,
     estimated here from 2nd differences of the power, x2, relative to the
     energy scale, plus 1e-9 for the adaptive run's rtol 1e-10).
     """
-    from octarm_app.checks import check_trajectory
+    from octarm_app.core.checks import check_trajectory
 
     p, dt, T = BALANCE_PARAMS, 2e-3, 2.0
     tr = oa.simulate(p, Q0, QD0, BALANCE_TAU, t_end=T, dt=dt, method="adaptive", rtol=1e-10, atol=1e-12)

@@ -3,7 +3,7 @@
 `main` (``bench_app.py --child CTL_FILE``) installs the hooks from outside the
 package, then calls `serve` as ``octarm-app serve`` does:
 
-- a `SimEngine` subclass (put in place of `octarm_app.engine.SimEngine` before
+- a `SimEngine` subclass (put in place of `octarm_app.live.engine.SimEngine` before
   `serve` builds the engine) keeps the engine and timestamps every `SetTau`
   when it is posted and when it is applied;
 - wrappers of `ArmApp.publish_scene` and `ArmApp.publish_plots` count and time
@@ -35,7 +35,7 @@ from common import versions
 from websockets.asyncio.connection import Connection
 
 import octarm_app.app.server as srv
-import octarm_app.engine as eng
+import octarm_app.live.engine as eng
 
 BACKBONE = "/arm/backbone"
 

@@ -27,7 +27,7 @@ def default_preset():
 @contextlib.contextmanager
 def running_engine():
     """A started `SimEngine` of the default preset, stopped on the way out."""
-    from octarm_app import engine as eng
+    from octarm_app.live import engine as eng
 
     engine = eng.SimEngine(default_preset())
     engine.start()

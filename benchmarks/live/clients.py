@@ -28,7 +28,7 @@ EDITED = [f"tau_{i + 1}" for i in range(6)] + ["mass [kg]", "speed factor"]
 def _app_child(conn) -> None:
     """The real `serve` in a child process; answers the engine's values of the edited widgets."""
     sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (serve's messages; the process ends with it)
-    import octarm_app.engine as eng
+    import octarm_app.live.engine as eng
     from octarm_app.app import serve
 
     engines: list = []

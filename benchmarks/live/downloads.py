@@ -20,7 +20,7 @@ SNAPSHOT_PERIOD = 0.050  # [s] engine sampling during a download (20 Hz)
 
 def fill_recorder(engine) -> float:
     """Run unpaced until the recorder is full; then 1x. Returns the wall seconds it took."""
-    from octarm_app import engine as eng
+    from octarm_app.live import engine as eng
 
     started = time.monotonic()
     post_all(engine, eng.SetSpeed(math.inf), eng.Play())

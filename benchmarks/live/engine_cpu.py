@@ -21,8 +21,8 @@ BASELINE_SECONDS = 5.0  # [s] simulated by the RK4 baseline
 
 def corner_commands(engine) -> list:
     """The costliest corner of the box: lightest, thinnest, no springs, most damping, -max torques."""
-    from octarm_app import engine as eng
-    from octarm_app import inputs
+    from octarm_app.live import engine as eng
+    from octarm_app.live import inputs
 
     tau = tuple(-spec.max for spec in engine.snapshot().tau_inputs)
     changes = {
@@ -41,7 +41,7 @@ def engine_clocks(engine) -> tuple:
 
 def live_run(corner: bool, speed: float, seconds: float) -> dict:
     """Run the real engine thread for ``seconds`` of wall time; CPU of that thread and what it achieved."""
-    from octarm_app import engine as eng
+    from octarm_app.live import engine as eng
 
     with running_engine() as engine:
         if corner:

@@ -1,6 +1,6 @@
 """The GUI panel: widgets built from the declared inputs, callbacks that only post engine commands.
 
-Every widget comes from a declaration in `octarm_app.inputs` (label with
+Every widget comes from a declaration in `octarm_app.live.inputs` (label with
 unit, range or options, step) and is bound to the engine value it shows. A
 callback turns a browser's edit into a command (which checks itself) and
 posts it; a refused edit is reported to the browser that made it.
@@ -27,8 +27,10 @@ from typing import Any
 import viser
 from viser import _messages
 
-from .. import engine as eng
-from ..inputs import (
+from ..core.preset import Preset
+from ..io.downloads import csv_gz_bytes, run_zip_bytes
+from ..live import engine as eng
+from ..live.inputs import (
     CONTROL_MODE,
     CONTROL_OMEGA,
     CONTROL_ZETA,
@@ -41,8 +43,6 @@ from ..inputs import (
     InvalidCommandError,
     NumberInput,
 )
-from ..io.downloads import csv_gz_bytes, run_zip_bytes
-from ..preset import Preset
 from . import firewall
 
 log = logging.getLogger(__name__)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from ..engine import PHYSICS_DT, RECORD_EVERY, Snapshot
 from ..kernels.layout import K_OUT_OF_REACH, K_SATURATED, K_TIP_ERROR
+from ..live.engine import PHYSICS_DT, RECORD_EVERY, Snapshot
 
 MODE_NAMES = {"joint_pd": "joint PD", "computed_torque": "computed torque", "tip_impedance": "tip impedance"}
 

@@ -18,8 +18,8 @@ import numpy as np
 import viser
 from viser.infra import StateSerializer
 
+from ..core.trajectory import Trajectory
 from ..io.run_csv import read_run, sidecar_params
-from ..trajectory import Trajectory
 from .scene import ArmScene
 
 DEFAULT_FPS = 30.0  # frames per second of the run's time
@@ -62,7 +62,7 @@ def show(run, fps: float = DEFAULT_FPS, height: int = 500) -> StateSerializer:
     Parameters
     ----------
     run : Trajectory, str or os.PathLike
-        A trajectory (`octarm_app.simulate`), or the path of a trajectory CSV
+        A trajectory (`octarm_app.sim.simulate`), or the path of a trajectory CSV
         (its sidecar's parameters are used when it has one).
     fps : float, optional
         Frames per second of the run's time (default 30).

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 import viser
 
-from .. import engine as eng
+from ..core.trajectory import Trajectory
 from ..io.run_csv import MAX_RUN_BYTES, RunFileError, read_run
-from ..trajectory import Trajectory
+from ..live import engine as eng
 from .controls import publish_value
 from .recording import record_run
 from .scene import ArmScene

@@ -10,8 +10,8 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
-from ..engine import Snapshot
-from ..model import backbone, section_samples
+from ..core.model import backbone, section_samples
+from ..live.engine import Snapshot
 from .tube import tube_faces, tube_vertices
 
 BACKBONE_POINTS = 96  # backbone samples drawn by the spline (exact model points)

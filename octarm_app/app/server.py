@@ -23,11 +23,11 @@ from typing import Literal
 import numpy as np
 import viser
 
-from .. import engine as eng
-from ..inputs import InvalidCommandError, check_preset_fits
+from ..core.preset import Preset
 from ..io.presets import DEFAULT_PRESET, PresetError, list_presets, load_preset
 from ..kernels.layout import K_TIP_ERROR, N_SAMPLE_COLUMNS, SAMPLE_Q, SAMPLE_T, SAMPLE_TAU
-from ..preset import Preset
+from ..live import engine as eng
+from ..live.inputs import InvalidCommandError, check_preset_fits
 from .controls import ControlPanel
 from .readouts import format_control, format_readouts, format_status
 from .runs import RunsPanel
@@ -296,7 +296,7 @@ def serve(
     port: preferred port; if it is busy viser takes the next free one, and the
         URL printed is the port really bound.
     preset: shipped preset name or path of a preset file; its parameters must
-        lie within the app's declared inputs (`octarm_app.inputs`).
+        lie within the app's declared inputs (`octarm_app.live.inputs`).
     paused: start with the simulation paused (default: it plays at once).
     on_ready: called with the bound URL once the arm is live (tests use it).
     """

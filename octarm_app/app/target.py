@@ -19,9 +19,9 @@ from collections.abc import Callable
 import numpy as np
 import viser
 
-from .. import engine as eng
-from ..inputs import TARGET_X, TARGET_Z, InvalidCommandError
 from ..kernels.layout import SAMPLE_OUTPUTS
+from ..live import engine as eng
+from ..live.inputs import TARGET_X, TARGET_Z, InvalidCommandError
 from . import firewall
 
 GIZMO = "/control/target"

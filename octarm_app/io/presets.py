@@ -9,7 +9,7 @@ A preset file has a top-level ``description`` (one line) and the tables
                 (optional; absent = zero; kind "constant" unless given)
     [sliders]   tau_range: 6 slider half-ranges (optional)
     [controller] a closed loop instead of the inputs (optional): the fields of
-                `octarm_app.control.Controller`, e.g. kind = "tip_impedance",
+                `octarm_app.core.control.Controller`, e.g. kind = "tip_impedance",
                 target = [0.75, 0.25] or path = {kind = "circle", ...}
 
 for example::
@@ -38,7 +38,7 @@ Two limits keep a preset's numbers from overflowing downstream (in the
 model's products of masses, stiffnesses and lengths, and in the slider
 maths): every number must have magnitude at most `MAX_MAGNITUDE` (1e6; a
 segment's ``end = inf`` stays allowed), and a run may have at most
-`octarm_app.simulate.MAX_SAMPLES` samples, round(t_end / dt) + 1.
+`octarm_app.sim.simulate.MAX_SAMPLES` samples, round(t_end / dt) + 1.
 
 The shipped presets live in ``static_presets/`` of the source tree, which the
 wheel installs as ``octarm_app/static_presets/``.
@@ -58,13 +58,13 @@ import msgspec.inspect as mi
 import numpy as np
 from msgspec import Meta
 
-from ..control import Controller, control_vector
+from ..core.control import Controller, control_vector
+from ..core.model import mass_matrix
+from ..core.params import ArmParams, FieldError, Vec6, Vec6Positive
+from ..core.preset import Preset
+from ..core.schedule import INFINITY_ALLOWED, OverlapError, Schedule, Segment
 from ..kernels.layout import CHANNEL_NAMES, METHODS, Method
-from ..model import mass_matrix
-from ..params import ArmParams, FieldError, Vec6, Vec6Positive
-from ..preset import Preset
-from ..schedule import INFINITY_ALLOWED, OverlapError, Schedule, Segment
-from ..simulate import MAX_SAMPLES, TimeGridError, grid_intervals
+from ..sim.simulate import MAX_SAMPLES, TimeGridError, grid_intervals
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.params import ArmParams
+from ..core.trajectory import Trajectory
 from ..kernels.layout import CHANNEL_NAMES, STATE_NAMES
-from ..params import ArmParams
-from ..trajectory import Trajectory
 from .trajectory_csv import sidecar_path
 
 MAX_RUN_BYTES = 64 * 2**20  # [bytes] of CSV text, after decompression (~150,000 rows of this project's CSV)

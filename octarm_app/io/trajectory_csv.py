@@ -38,18 +38,18 @@ import numpy as np
 # No import cycle: octarm_app/__init__ never imports this module, so the
 # package (and its __version__) is complete before this line runs.
 from .._version import __version__
+from ..core.params import ArmParams
 from ..kernels.layout import CONTROL_COLUMNS, CONTROL_UNITS, SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
-from ..params import ArmParams
 
 if TYPE_CHECKING:
     from _typeshed import SupportsWrite
 
-    from ..trajectory import Trajectory
+    from ..core.trajectory import Trajectory
 
 FORMAT_VERSION = 1
 STATE = STATE_NAMES
 COLUMNS = SAMPLE_COLUMNS  # the recorder's sample columns, in its order
-# A closed-loop run (`octarm_app.control`) appends the controller's columns.
+# A closed-loop run (`octarm_app.core.control`) appends the controller's columns.
 CONTROLLED_COLUMNS = SAMPLE_COLUMNS + CONTROL_COLUMNS
 UNITS = dict(zip(CONTROLLED_COLUMNS, SAMPLE_UNITS + CONTROL_UNITS))
 

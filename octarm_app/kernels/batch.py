@@ -5,7 +5,7 @@ schedule table (all tables of a batch have the same rows; the breakpoints are
 shared) and leaves one summary row (`ROW_*` below) and, if asked, every
 ``stride``-th sample of its trajectory. Nothing returns to Python between runs.
 
-A run is the same computation as `octarm_app.simulate` makes with the same
+A run is the same computation as `octarm_app.sim.simulate` makes with the same
 arguments, to the bit:
 
 - "rk4" calls `integrators.rk4_integrate` over the whole grid, as `simulate` does;
@@ -34,6 +34,8 @@ from .integrators import (
     dp54_attempt,
     dp54_dense,
     dp54_interpolate,
+    first_step,
+    min_step,
     rk4_integrate,
     state_rate,
     state_status,
@@ -208,13 +210,12 @@ def rk4_summary(y0, t_grid, pvec, table, stride, traj_y, traj_tau, row):
 def run_summary(
     method, y0, t_grid, breaks, pvec, table, rtol, atol, max_steps, stride, traj_y, traj_tau, row
 ):
-    """One run into its summary row; the step settings are those of `octarm_app.simulate`."""
+    """One run into its summary row; the step settings are those of `octarm_app.sim.simulate`."""
     if method == METHOD_RK4:
         written, status = rk4_summary(y0, t_grid, pvec, table, stride, traj_y, traj_tau, row)
     else:
-        span = t_grid[-1] - t_grid[0]
-        h_init = 1e-3 * span
-        h_min = 1e-14 * max(1.0, abs(t_grid[-1]))
+        h_init = first_step(t_grid[0], t_grid[-1])
+        h_min = min_step(t_grid[-1])
         written, status = dp54_summary(
             y0,
             t_grid,

@@ -1,7 +1,7 @@
 """Numba kernels of the controllers: a reference generator, three feedback laws, a closed-loop stepper.
 
 A controller is a flat parameter vector ``cvec`` (layout `C_*` in `layout`,
-filled by `octarm_app.control`) and a state ``cstate`` (`S_*`) carried from
+filled by `octarm_app.core.control`) and a state ``cstate`` (`S_*`) carried from
 one control step to the next. `control_torque` runs once per physics sample
 (1 kHz) and its torque is held until the next sample (zero-order hold), as a
 digital controller's would be; `controlled_advance` integrates the closed
@@ -411,7 +411,7 @@ def controlled_advance(
     receive the samples; out_tau[i] is the torque held from t_grid[i] on.
     stats, last, h_min, max_steps (over the whole call): as for `dp54_advance`.
     held (6, N_COLS) is scratch for the schedule table of the held torque, and
-    held_view a read-only view of it (`octarm_app.control.held_torque_table`):
+    held_view a read-only view of it (`octarm_app.core.control.held_torque_table`):
     the integrators are compiled for read-only tables (a `Schedule`'s), so
     handing them the view reuses that machine code instead of compiling them
     a second time (about 8 s on a first start).

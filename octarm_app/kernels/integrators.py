@@ -1,7 +1,7 @@
 """Numba integrator loops: fixed-step RK4 and adaptive Dormand-Prince 5(4).
 
 The state is y = [q, q'] (12 entries). The inputs tau(t) come from a schedule
-table (`octarm_app.schedule.Schedule.table`), evaluated by `tau_at`, so a
+table (`octarm_app.core.schedule.Schedule.table`), evaluated by `tau_at`, so a
 whole trajectory runs without returning to Python. Each loop stops at the
 first sample where the state fails `state_status` and reports why.
 Compiled with the options of `_jit`: nogil, and no fastmath, since
@@ -168,6 +168,20 @@ _D = np.array(
         69997945 / 29380423,
     ]
 )
+
+
+@kernel
+def first_step(t_start, t_end):
+    """The adaptive integrator's first trial step [s]: a thousandth of the run's span."""
+    return 1e-3 * (t_end - t_start)
+
+
+@kernel
+def min_step(t_last):
+    """The smallest step [s] the adaptive integrator may take before it reports a collapse: 1e-14 of
+    the latest time it reaches (at least 1 s), a few ulps, where the step no longer advances t."""
+    return 1e-14 * max(1.0, abs(t_last))
+
 
 SAFETY = 0.9
 MIN_FACTOR = 0.2

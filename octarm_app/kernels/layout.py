@@ -2,10 +2,10 @@
 
 - The state q = [d1, d2, d3, k1, k2, k3] and y = [q, q'] (`STATE_NAMES`).
 - The flat parameter vector every kernel takes: the Python side
-  (`octarm_app.params.ArmParams.to_vector`) packs the physical parameters
+  (`octarm_app.core.params.ArmParams.to_vector`) packs the physical parameters
   into one float64 array so that the Numba kernels, and the integrator loops
   that call them, need a single argument for "the arm".
-- The input schedule table the integrators read (`octarm_app.schedule`).
+- The input schedule table the integrators read (`octarm_app.core.schedule`).
 - The columns of a recorded sample: the live recorder's rows, the trajectory
   CSV and its sidecar use the same names, units and order.
 - The integrator status codes and the names of the integration methods.
@@ -43,11 +43,11 @@ STATUS_NOT_SPD = 4  # the mass matrix lost positive definiteness
 STATUS_STEP_BUDGET = 5  # the adaptive integrator used its step budget (max_steps) before the end
 
 
-# Integration methods of `octarm_app.simulate` (and of preset files' run.method).
+# Integration methods of `octarm_app.sim.simulate` (and of preset files' run.method).
 Method = Literal["rk4", "adaptive", "scipy"]
 METHODS: tuple[str, ...] = get_args(Method)
 
-# Input schedule table (`octarm_app.schedule.Schedule.table`): one row per segment.
+# Input schedule table (`octarm_app.core.schedule.Schedule.table`): one row per segment.
 COL_CHANNEL, COL_KIND, COL_START, COL_END = 0, 1, 2, 3
 COL_VALUE, COL_END_VALUE, COL_AMPLITUDE, COL_FREQUENCY, COL_PHASE, COL_RISE = 4, 5, 6, 7, 8, 9
 N_COLS = 10
@@ -80,7 +80,7 @@ def empty_param_vector() -> np.ndarray:
     return np.zeros(P_SIZE)
 
 
-# Controllers (`octarm_app.control`, `kernels.control`): the law, and its flat parameter vector.
+# Controllers (`octarm_app.core.control`, `kernels.control`): the law, and its flat parameter vector.
 CTRL_NONE, CTRL_JOINT_PD, CTRL_COMPUTED_TORQUE, CTRL_TIP_IMPEDANCE = 0, 1, 2, 3
 TARGET_JOINT, TARGET_POINT, TARGET_CIRCLE = 0, 1, 2  # what the reference follows
 C_KIND = 0  # CTRL_*

@@ -30,14 +30,15 @@ from dataclasses import dataclass, replace
 import msgspec.inspect as mi
 import numpy as np
 
+from ..core.params import ArmParams
+from ..core.preset import Preset
+from ..core.trajectory import Trajectory, describe_status
 from ..io.presets import MAX_MAGNITUDE, PresetError, _Context, _what, preset_from_raw
 from ..kernels import batch as kb
 from ..kernels import layout
 from ..kernels.arm import arm_terms, trajectory_outputs_kernel
 from ..kernels.layout import Method
-from ..params import ArmParams
-from ..preset import Preset
-from ..simulate import (
+from ..sim.simulate import (
     DEFAULT_ATOL,
     DEFAULT_MAX_STEPS,
     DEFAULT_RTOL,
@@ -45,7 +46,6 @@ from ..simulate import (
     grid_intervals,
     simulate_preset,
 )
-from ..trajectory import Trajectory, describe_status
 from .keys import Key, set_value
 
 SUMMARY_NUMBERS = (  # float columns of a summary row, after run, the keys and status

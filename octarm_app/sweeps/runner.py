@@ -15,7 +15,7 @@ import pyarrow as pa
 
 from .._version import __version__
 from ..kernels.layout import METHODS, Method
-from ..simulate import grid_intervals
+from ..sim.simulate import grid_intervals
 from . import results
 from .local import DEFAULT_STRATEGY, Strategy, Task, run_local, usable_cores
 from .plan import ChunkResult, Plan, run_chunk

@@ -50,6 +50,7 @@ import msgspec.inspect as mi
 import numpy as np
 from msgspec import Meta
 
+from ..core.preset import Preset
 from ..io.presets import (
     BUILTIN_PREFIX,
     PresetError,
@@ -62,7 +63,6 @@ from ..io.presets import (
     preset_from_raw,
 )
 from ..kernels.layout import Method
-from ..preset import Preset
 from .keys import Key, plain, resolve
 
 if sys.version_info >= (3, 11):

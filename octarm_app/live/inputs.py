@@ -3,7 +3,7 @@
 Each `NumberInput` / `ChoiceInput` names one setting (its key, label with
 unit, range or options, slider step and default). That one declaration
 drives the GUI widgets (`octarm_app.app.controls`), the checks of the
-engine's commands (`octarm_app.engine`), the check that a preset can be
+engine's commands (`octarm_app.live.engine`), the check that a preset can be
 loaded into the app (`check_preset_fits`) and the table of inputs written
 into the CSV sidecar of a browser session (`describe`).
 
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kernels.layout import CHANNEL_UNITS
+from ..kernels.layout import CHANNEL_UNITS
 
 __all__ = [
     "DAMPING",

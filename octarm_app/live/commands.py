@@ -2,7 +2,7 @@
 
 GUI callbacks (and API users) build a command and `SimEngine.post` it; the
 engine thread applies it. A command with a wrong type, a non-finite number,
-a value outside its declared input (`octarm_app.inputs`) or an unknown
+a value outside its declared input (`octarm_app.live.inputs`) or an unknown
 option raises `InvalidCommandError` in the thread that builds it, so it never
 reaches the engine. What only the engine can judge (a torque beyond the
 current preset's slider range, Play after a failure) becomes a notice there,
@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
+from ..core.preset import Preset
 from .inputs import (
     CONTROL_MODE,
     CONTROL_OMEGA,
@@ -28,7 +29,6 @@ from .inputs import (
     InvalidCommandError,
     check_params,
 )
-from .preset import Preset
 
 STEP_SECONDS = 0.01  # [s] simulated time advanced by one `Step` command
 MAX_STEP_SECONDS = 1.0  # [s] longest `Step`

@@ -33,14 +33,14 @@ import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from ._version import __version__
-from .checks import check_trajectory
-from .inputs import InvalidCommandError, check_preset_fits
-from .io.presets import DEFAULT_PRESET, METHODS, PresetError, load_preset, preset_dir, preset_names
-from .io.run_csv import MAX_RUN_BYTES, RunFileError, read_run, sidecar_params
-from .io.trajectory_csv import atomic_write_bytes, sidecar_path, verify_trajectory_files, write_trajectory
-from .preset import Preset
-from .simulate import SimulationError, simulate_preset
+from .._version import __version__
+from ..core.checks import check_trajectory
+from ..core.preset import Preset
+from ..io.presets import DEFAULT_PRESET, METHODS, PresetError, load_preset, preset_dir, preset_names
+from ..io.run_csv import MAX_RUN_BYTES, RunFileError, read_run, sidecar_params
+from ..io.trajectory_csv import atomic_write_bytes, sidecar_path, verify_trajectory_files, write_trajectory
+from ..live.inputs import InvalidCommandError, check_preset_fits
+from ..sim.simulate import SimulationError, simulate_preset
 
 PROG = "octarm-app"
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
@@ -354,7 +354,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
         if args.paths:
             line += f"  [{preset_dir() / (p.name + '.toml')}]"
         print(line)
-    from .sweeps import SweepError, load_sweep, sweep_dir, sweep_names  # deferred: pyarrow loads in 0.2 s
+    from ..sweeps import SweepError, load_sweep, sweep_dir, sweep_names  # deferred: pyarrow loads in 0.2 s
 
     sweeps = []
     for name in sweep_names():
@@ -477,7 +477,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     except RunFileError as exc:
         raise UsageError(str(exc)) from None
     # deferred: viser (the scene and its serializer) loads only for `render` and `serve`
-    from .app.recording import record_run
+    from ..app.recording import record_run
 
     serializer = record_run(run, fps=args.fps)
     data = serializer.as_html().encode() if out.suffix == ".html" else serializer.serialize()
@@ -487,7 +487,12 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweeps import ResumeError, SweepError, load_sweep, run_sweep  # deferred: only `sweep` needs pyarrow
+    from ..sweeps import (  # deferred: only `sweep` needs pyarrow
+        ResumeError,
+        SweepError,
+        load_sweep,
+        run_sweep,
+    )
 
     try:
         spec = load_sweep(args.spec)

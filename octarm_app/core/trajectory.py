@@ -12,7 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .kernels import arm, layout
+from ..kernels import arm, layout
 from .params import ArmParams
 
 
@@ -80,7 +80,7 @@ class Trajectory:
         browser app does this, since its parameters can change during a run).
         None (default): computed from ``params`` on first use.
     control : numpy.ndarray, shape (n, 11), optional
-        Per sample of a closed-loop run (`octarm_app.control`): the columns
+        Per sample of a closed-loop run (`octarm_app.core.control`): the columns
         `kernels.layout.CONTROL_COLUMNS`: tip target x, z [m], the reference
         q_r [m, 1/m], the tip's distance to the target [m], and 1.0 where the
         torque saturated / the target was out of reach. None for open-loop runs.

@@ -1,4 +1,4 @@
-"""Runs of the arm: `simulate` returns a `Trajectory` (`octarm_app.trajectory`).
+"""Runs of the arm: `simulate` returns a `Trajectory` (`octarm_app.core.trajectory`).
 
 A run holds at most `MAX_SAMPLES` (5,000,000) samples, round(t_end / dt) + 1:
 while it runs its arrays take about 0.5 kB per sample (2.5 GB at the limit),
@@ -14,16 +14,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .control import Controller, control_vector, held_torque_table, new_state
-from .kernels import control as kc
-from .kernels import integrators as ki
-from .kernels import layout
-from .kernels.layout import METHODS, Method
-from .model import check_configuration, vector6
-from .params import ArmParams
-from .preset import Preset
-from .schedule import Schedule
-from .trajectory import SimulationError, Trajectory, describe_status
+from ..core.control import Controller, control_vector, held_torque_table, new_state
+from ..core.model import check_configuration, vector6
+from ..core.params import ArmParams
+from ..core.preset import Preset
+from ..core.schedule import Schedule
+from ..core.trajectory import SimulationError, Trajectory, describe_status
+from ..kernels import control as kc
+from ..kernels import integrators as ki
+from ..kernels import layout
+from ..kernels.layout import METHODS, Method
 
 TauInput = (
     Schedule
@@ -99,9 +99,8 @@ def _run_table(method, y0, t_grid, schedule_table, breaks, pvec, rtol, atol, max
         stats[0] = written - 1
         stats[2] = 4 * (written - 1)
     elif method == "adaptive":
-        span = t_grid[-1] - t_grid[0]
-        h_init = 1e-3 * span
-        h_min = 1e-14 * max(1.0, abs(t_grid[-1]))
+        h_init = ki.first_step(t_grid[0], t_grid[-1])
+        h_min = ki.min_step(t_grid[-1])
         written, status = ki.dp54_integrate(
             y0,
             t_grid,
@@ -229,7 +228,7 @@ def simulate(
     tau : Schedule, Controller, array_like of shape (6,), callable or None, optional
         Inputs: forces on the lengths [N] and generalized forces on the
         curvatures [N m^2]. A `Schedule`, a constant 6-vector, None (zero, the
-        default), a `octarm_app.control.Controller` (`JointPD`,
+        default), a `octarm_app.core.control.Controller` (`JointPD`,
         `ComputedTorque`, `TipImpedance`: the closed loop runs in Numba, the
         controller sampled at each output time and its torque held over the
         interval; "rk4" or "adaptive" only; the trajectory's ``control``
@@ -372,7 +371,7 @@ def _simulate_controlled(params, controller, y0, t_grid, method, rtol, atol, max
     total = np.zeros(3, dtype=np.int64)
     stats = np.zeros(3, dtype=np.int64)
     last = np.empty(layout.N_STATE + 1)
-    step_io = np.array([min(1e-3 * (t_grid[-1] - t_grid[0]), t_grid[1] - t_grid[0])])
+    step_io = np.array([min(ki.first_step(t_grid[0], t_grid[-1]), t_grid[1] - t_grid[0])])
     code = kc.METHOD_RK4 if method == "rk4" else kc.METHOD_DP54
     chunk = PROGRESS_CHUNK if progress is not None else n - 1
     held, held_view = held_torque_table()
@@ -380,7 +379,7 @@ def _simulate_controlled(params, controller, y0, t_grid, method, rtol, atol, max
     written, status = 1, layout.STATUS_OK
     for a in range(0, n - 1, chunk):
         b = min(a + chunk, n - 1)
-        h_min = 1e-14 * max(1.0, abs(t_grid[b]))
+        h_min = ki.min_step(t_grid[b])
         budget = max_steps - total[0] - total[1]
         got, status = kc.controlled_advance(
             code, out_y[a].copy(), t_grid[a : b + 1], pvec, cvec, cstate, rtol, atol, step_io, h_min,

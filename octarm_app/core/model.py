@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels import arm
+from ..kernels import arm
 from .params import ArmParams
 
 

@@ -21,7 +21,7 @@ from typing import Annotated, Literal, get_args
 import numpy as np
 from msgspec import Meta
 
-from .kernels import arm, layout
+from ..kernels import arm, layout
 from .params import ArmParams, FieldError, NonNegative, Positive, Vec2, Vec6, Vec6Positive
 
 ControllerKind = Literal["joint_pd", "computed_torque", "tip_impedance"]

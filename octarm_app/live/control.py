@@ -1,7 +1,7 @@
 """What drives the live arm when the sliders do not: `LiveControl`, the engine's controller state.
 
 The engine thread owns it (no locking of its own). It holds the running
-`octarm_app.control.Controller` (None: the sliders drive), the vector its
+`octarm_app.core.control.Controller` (None: the sliders drive), the vector its
 kernel reads, the kernel's carried state (the reference), and the last
 torque and controller row the kernel produced. Changing the law starts the
 reference afresh at the arm; changing the target or the gains, or the arm's
@@ -15,10 +15,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .control import Controller, make_controller, new_state
+from ..core.control import Controller, make_controller, new_state
+from ..core.model import tip_pose
+from ..kernels import layout
 from .inputs import CONTROL_OMEGA, CONTROL_ZETA
-from .kernels import layout
-from .model import tip_pose
 
 
 class LiveControl:

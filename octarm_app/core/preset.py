@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kernels.layout import Method
 from .control import Controller
-from .kernels.layout import Method
 from .params import ArmParams
 from .schedule import Schedule
 

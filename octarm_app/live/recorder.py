@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels.layout import (
+from ..core.params import ArmParams
+from ..core.trajectory import Trajectory
+from ..kernels.layout import (
     N_CONTROL_COLUMNS,
     N_SAMPLE_COLUMNS,
     SAMPLE_OUTPUTS,
@@ -20,8 +22,6 @@ from .kernels.layout import (
     SAMPLE_T,
     SAMPLE_TAU,
 )
-from .params import ArmParams
-from .trajectory import Trajectory
 
 ROW_WIDTH = N_SAMPLE_COLUMNS + N_CONTROL_COLUMNS
 CONTROL = slice(N_SAMPLE_COLUMNS, ROW_WIDTH)

@@ -18,9 +18,9 @@ from typing import Annotated, Literal
 import numpy as np
 from msgspec import Meta
 
-from .kernels import integrators as ki
-from .kernels import layout
-from .kernels.layout import CHANNEL_NAMES
+from ..kernels import integrators as ki
+from ..kernels import layout
+from ..kernels.layout import CHANNEL_NAMES
 from .params import FieldError
 
 SegmentKind = Literal["constant", "step", "ramp", "sine", "smooth_pulse"]

@@ -11,7 +11,7 @@ from typing import Annotated, Literal, get_args
 import numpy as np
 from msgspec import Meta
 
-from .kernels import layout
+from ..kernels import layout
 
 MIN_SECTION_LENGTH = 0.01  # [m] default smallest admissible section length
 MassDistribution = Literal["uniform", "per_section"]

@@ -3,7 +3,7 @@
 Like MuJoCo's passive viewer, one physics thread owns the state and a viewer
 reads copies of it taken under one lock. GUI callbacks (which viser runs
 concurrently on a thread pool) never touch the state: they build a command
-(`octarm_app.commands`, which checks itself) and `post` it; the engine
+(`octarm_app.live.commands`, which checks itself) and `post` it; the engine
 thread applies commands in posting order between integration chunks. The
 integration itself runs outside the lock in a ``nogil`` kernel, so neither
 the web server nor a snapshot ever waits for physics.
@@ -37,8 +37,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.checks import Diagnostics, diagnostics_at
+from ..core.control import Controller, control_vector, held_torque_table
+from ..core.model import backbone, section_samples
+from ..core.params import ArmParams
+from ..core.preset import Preset
+from ..core.schedule import Schedule
+from ..core.trajectory import Trajectory, describe_status
+from ..io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS
+from ..kernels import arm, layout
+from ..kernels import control as kc
+from ..kernels import integrators as ki
+from ..kernels.layout import SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
 from . import commands
-from .checks import Diagnostics, diagnostics_at
 from .commands import (
     COMMAND_TYPES,
     STEP_SECONDS,
@@ -59,21 +70,10 @@ from .commands import (
     Step,
     UpdateParams,
 )
-from .control import Controller, control_vector, held_torque_table
+from .control import LiveControl
 from .inputs import CONTROL_OMEGA, CONTROL_ZETA, NumberInput, describe, tau_inputs
-from .io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS
-from .kernels import arm, layout
-from .kernels import control as kc
-from .kernels import integrators as ki
-from .kernels.layout import SAMPLE_OUTPUTS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
-from .live_control import LiveControl
-from .model import backbone, section_samples
 from .pacing import Pacer
-from .params import ArmParams
-from .preset import Preset
 from .recorder import CONTROL, ROW_WIDTH, Recorder
-from .schedule import Schedule
-from .trajectory import Trajectory, describe_status
 
 __all__ = [
     "STEP_SECONDS",
@@ -589,7 +589,7 @@ class SimEngine:
         out_tau = self._out_tau[: n + 1]
         control = self._control
         out_ctrl = self._out_ctrl[: n + 1] if control.controller is not None else None
-        h_min = 1e-14 * max(1.0, grid[-1])
+        h_min = ki.min_step(grid[-1])
         started = time.perf_counter()
         if out_ctrl is None:
             table, breaks = self._input_table()

@@ -1,0 +1,2 @@
+"""The live simulation (no viser): the engine thread, its commands, declared inputs,
+recording, pacing and the live controller state."""

@@ -1,0 +1,1 @@
+"""Headless simulation: `simulate` and `simulate_preset` over the kernels' integrators."""
