@@ -12,8 +12,8 @@ import numpy as np
 from msgspec import Meta
 
 from ..kernels import layout
+from .limits import MIN_SECTION_LENGTH
 
-MIN_SECTION_LENGTH = 0.01  # [m] default smallest admissible section length
 MassDistribution = Literal["uniform", "per_section"]
 MASS_DISTRIBUTIONS = get_args(MassDistribution)
 DEFAULT_REST_POSE = (0.3, 0.3, 0.3, 0.0, 0.0, 0.0)

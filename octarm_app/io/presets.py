@@ -59,6 +59,7 @@ import numpy as np
 from msgspec import Meta
 
 from ..core.control import Controller, control_vector
+from ..core.limits import MAX_MAGNITUDE
 from ..core.model import mass_matrix
 from ..core.params import ArmParams, FieldError, Vec6, Vec6Positive
 from ..core.preset import Preset
@@ -87,7 +88,6 @@ __all__ = [
 
 DEFAULT_PRESET = "octarm_interactive"
 BUILTIN_PREFIX = "builtin:"
-MAX_MAGNITUDE = 1e6  # largest |number| in a preset (except where infinity is allowed: a segment's end)
 
 # Default slider spans when a channel has springs: the pose change a full slider gives.
 SLIDER_SPAN_LENGTH = 0.08  # [m]

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
+from ..core.limits import MAX_MAGNITUDE
 from ..core.preset import Preset
 from .inputs import (
     CONTROL_MODE,
@@ -161,7 +162,7 @@ class SetControlGains:
         object.__setattr__(self, "zeta", CONTROL_ZETA.check(self.zeta))
 
 
-STATE_LIMIT = 1e6  # largest |q_i| or |q'_i| a command may carry (as the presets' MAX_MAGNITUDE)
+STATE_LIMIT = MAX_MAGNITUDE  # largest |q_i| or |q'_i| a command may carry
 
 
 @dataclass(frozen=True)

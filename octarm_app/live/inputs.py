@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.limits import MAX_MAGNITUDE
 from ..kernels.layout import CHANNEL_UNITS
 
 __all__ = [
@@ -48,7 +49,7 @@ __all__ = [
 ]
 
 SLIDER_STEPS = 200  # steps across a torque slider's range
-TAU_LIMIT = 1e6  # [N or N m^2] largest torque magnitude any command may carry (presets' MAX_MAGNITUDE)
+TAU_LIMIT = MAX_MAGNITUDE  # [N or N m^2] largest torque magnitude any command may carry
 
 
 class InvalidCommandError(ValueError):
