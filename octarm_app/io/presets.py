@@ -46,12 +46,11 @@ wheel installs as ``octarm_app/static_presets/``.
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import msgspec
 import msgspec.inspect as mi
@@ -59,13 +58,14 @@ import numpy as np
 from msgspec import Meta
 
 from ..core.control import Controller, control_vector
-from ..core.limits import MAX_MAGNITUDE
+from ..core.limits import MAX_MAGNITUDE, short_section, short_section_message
 from ..core.model import mass_matrix
-from ..core.params import ArmParams, FieldError, Vec6, Vec6Positive
+from ..core.params import ArmParams, Vec6, Vec6Positive
 from ..core.preset import Preset
-from ..core.schedule import INFINITY_ALLOWED, OverlapError, Schedule, Segment
+from ..core.schedule import OverlapError, Schedule, Segment
 from ..kernels.layout import CHANNEL_NAMES, METHODS, Method
 from ..sim.simulate import MAX_SAMPLES, TimeGridError, grid_intervals
+from .schema import DocumentError, ErrorContext, Table, decode, format_path
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -73,14 +73,18 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 __all__ = [
+    "BUILTIN_PREFIX",
     "DEFAULT_PRESET",
     "MAX_MAGNITUDE",
     "METHODS",
+    "PRESET_SCHEMA",
     "Preset",
     "PresetError",
     "list_presets",
     "load_preset",
+    "looks_like_path",
     "parse_preset",
+    "preset_context",
     "preset_dir",
     "preset_from_raw",
     "preset_names",
@@ -94,7 +98,7 @@ SLIDER_SPAN_LENGTH = 0.08  # [m]
 SLIDER_SPAN_CURVATURE = 3.0  # [1/m]
 
 
-class PresetError(ValueError):
+class PresetError(DocumentError):
     """A preset that cannot be found or read; the message names the file, the key and what is allowed."""
 
 
@@ -102,14 +106,10 @@ class PresetError(ValueError):
 # [params] is an ArmParams and each segment table a Segment; the rest are the file's own tables.
 
 
-class _Table(msgspec.Struct, forbid_unknown_fields=True, frozen=True):  # subclasses inherit frozen
-    pass
-
-
 _AT_REST = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-class _Initial(_Table, frozen=True):
+class _Initial(Table, frozen=True):
     q0: Annotated[
         Vec6, Meta(description="6 numbers [d1, d2, d3 in m, each > params.min_length; k1, k2, k3 in 1/m]")
     ]
@@ -121,7 +121,7 @@ _T_END = (
 )
 
 
-class _Run(_Table, frozen=True):
+class _Run(Table, frozen=True):
     t_end: Annotated[float, Meta(gt=0, description=_T_END)]
     dt: Annotated[float, Meta(gt=0, description="a number > 0 [s], at most run.t_end")]
     method: Annotated[Method, Meta(description="the integrator")] = "rk4"
@@ -136,7 +136,7 @@ _Channel = Annotated[
 ]
 
 
-class _Inputs(_Table, frozen=True):
+class _Inputs(Table, frozen=True):
     tau1: _Channel = ()
     tau2: _Channel = ()
     tau3: _Channel = ()
@@ -148,11 +148,11 @@ class _Inputs(_Table, frozen=True):
 assert _Inputs.__struct_fields__ == CHANNEL_NAMES, "one [inputs] key per input channel"
 
 
-class _Sliders(_Table, frozen=True):
+class _Sliders(Table, frozen=True):
     tau_range: Annotated[Vec6Positive, Meta(description="6 numbers > 0 [N, N, N, N m^2, N m^2, N m^2]")]
 
 
-class _Document(_Table, frozen=True):
+class _Document(Table, frozen=True):
     description: Annotated[str, Meta(description="a one-line string")]
     initial: Annotated[_Initial, Meta(description="the initial state")]
     run: Annotated[_Run, Meta(description="the run's duration, time step and integrator")]
@@ -166,209 +166,19 @@ class _Document(_Table, frozen=True):
     controller: Annotated[Controller, Meta(description="a closed loop driving the arm")] | None = None
 
 
-_SCHEMA = mi.type_info(_Document)
-
-KeyPath = tuple[str | int, ...]  # table keys and array indices: ("params", "stiffness", 2)
-
-
-# --------------------------------------------------------------------------- the schema, read back
+PRESET_SCHEMA = mi.type_info(_Document)
+"""The preset document's schema, read back (`io.schema`): what sweeps resolve their keys against."""
 
 
-def _unwrap(info: mi.Type | None) -> tuple[mi.Type | None, str, dict]:
-    """The type under its Meta and ``| None``, with the Meta's description and extra."""
-    description, extra = "", {}
-    while True:
-        if isinstance(info, mi.Metadata):
-            description = description or (info.extra_json_schema or {}).get("description", "")
-            extra = {**(info.extra or {}), **extra}
-            info = info.type
-        elif isinstance(info, mi.UnionType) and sum(not isinstance(t, mi.NoneType) for t in info.types) == 1:
-            info = next(t for t in info.types if not isinstance(t, mi.NoneType))
-        else:
-            return info, description, extra
-
-
-def _fields(info: mi.Type | None) -> dict[str, mi.Field] | None:
-    """A table's fields by key; None if ``info`` is not a table."""
-    info = _unwrap(info)[0]
-    if isinstance(info, (mi.StructType, mi.DataclassType)):
-        return {f.encode_name: f for f in info.fields}
-    return None
-
-
-def _child(info: mi.Type | None, key: str | int) -> mi.Type | None:
-    """The type at a table key or array index inside ``info``; None where the schema has none."""
-    fields = _fields(info)
-    info = _unwrap(info)[0]
-    if isinstance(key, str):
-        return fields[key].type if fields and key in fields else None
-    if isinstance(info, mi.TupleType):
-        return info.item_types[key] if key < len(info.item_types) else None
-    if isinstance(info, mi.VarTupleType):
-        return info.item_type
-    return None
-
-
-def _alternatives(values: tuple) -> str:
-    shown = [repr(v) for v in values]
-    return shown[0] if len(shown) == 1 else f"{', '.join(shown[:-1])} or {shown[-1]}"
-
-
-def _allowed(path: KeyPath, schema: mi.Type | None = None) -> str:
-    """What the key at ``path`` allows: its description, with a Literal's values or a table's keys;
-    else the nearest description above it (an array's for its entries). ``schema``: a file's
-    document type, by default a preset's."""
-    chain: list[mi.Type | None] = [_SCHEMA if schema is None else schema]
-    for key in path:
-        chain.append(_child(chain[-1], key))
-    tp, description, _ = _unwrap(chain[-1])
-    if isinstance(tp, mi.LiteralType):
-        return ", ".join(filter(None, (description, f"one of {_alternatives(tp.values)}")))
-    if (fields := _fields(tp)) is not None:
-        return f"{description or 'a table'}, with keys {', '.join(fields)}"
-    for info in reversed(chain):
-        if description := _unwrap(info)[1]:
-            return description
-    return ""
-
-
-def _what(info: mi.Type | None, plural: bool = False) -> str:
-    """The expected type of a value, as a message says it ("a number > 0", "an array of 6 numbers")."""
-    tp = _unwrap(info)[0]
-    if isinstance(tp, (mi.FloatType, mi.IntType)):
-        bounds = ((">", tp.gt), (">=", tp.ge), ("<", tp.lt), ("<=", tp.le))
-        return " ".join(
-            ["numbers" if plural else "a number"] + [f"{op} {x:g}" for op, x in bounds if x is not None]
-        )
-    if isinstance(tp, mi.StrType):
-        return "strings" if plural else "a string"
-    if isinstance(tp, mi.LiteralType):
-        return "allowed values" if plural else "an allowed value"
-    if isinstance(tp, (mi.TupleType, mi.VarTupleType)):
-        array = "arrays" if plural else "an array"
-        if isinstance(tp, mi.VarTupleType):
-            return f"{array} of {_what(tp.item_type, plural=True)}"
-        items = {_what(t, plural=True) for t in tp.item_types}
-        return f"{array} of {len(tp.item_types)} {items.pop() if len(items) == 1 else 'values'}"
-    if _fields(tp) is not None:
-        return "tables" if plural else "a table"
-    return "values" if plural else "a value"
-
-
-def _shown(value: Any) -> str:
-    """A TOML value for a message; a huge integer by its order of magnitude."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int) and abs(value) >= 10**20:
-        sign = "-" if value < 0 else ""
-        return f"{sign}~1e{math.floor((value.bit_length() - 1) * math.log10(2))} (an integer)"
-    if isinstance(value, (int, float, str)):
-        return repr(value)
-    if isinstance(value, list):
-        return f"an array of {len(value)}"
-    if isinstance(value, dict):
-        return "a table"
-    return f"a TOML {type(value).__name__}"  # date, time, datetime
-
-
-def _format(path: KeyPath) -> str:
-    """('inputs', 'tau3', 0, 'kind') -> 'inputs.tau3[0].kind'."""
-    text = ""
-    for key in path:
-        text += f"[{key}]" if isinstance(key, int) else f".{key}" if text else key
-    return text
-
-
-# The path of a msgspec.ValidationError is in its message after this documented suffix, as
-# "$.params.stiffness[2]"; the keys in it are the schema's own (unknown keys are refused first).
-_AT = " - at `$"
-
-
-def _error_path(exc: msgspec.ValidationError) -> KeyPath:
-    text = str(exc)
-    if _AT not in text:
-        return ()
-    path: list[str | int] = []
-    for piece in text.rpartition(_AT)[2].rstrip("`").replace("[", ".[").split("."):
-        if piece.startswith("["):
-            path.append(int(piece.strip("[]")))
-        elif piece:
-            path.append(piece)
-    return tuple(path)
-
-
-def _value_at(raw: Any, path: KeyPath) -> Any:
-    for key in path:
-        raw = raw[key]
-    return raw
-
-
-class _Context:
-    """Builds PresetErrors that name the file; ``schema`` is its document type (a preset's by default)."""
-
-    def __init__(self, source: str, schema: mi.Type | None = None):
-        self.source = source
-        self.schema = _SCHEMA if schema is None else schema
-
-    def error(self, path: KeyPath, reason: str, allowed: str | None = None) -> PresetError:
-        allowed = _allowed(path, self.schema) if allowed is None else allowed
-        where = f"{self.source}: {_format(path)}" if path else self.source
-        text = f"{where}: {reason}"
-        if allowed:
-            text += f" (allowed: {allowed})"
-        return PresetError(" ".join(text.split()))  # one line
+def preset_context(source: str) -> ErrorContext:
+    """The `ErrorContext` of a preset document: messages name ``source`` and raise `PresetError`."""
+    return ErrorContext(source, PRESET_SCHEMA, PresetError)
 
 
 # --------------------------------------------------------------------------- checks
 
 
-def _check_raw(ctx: _Context, value: Any, info: mi.Type | None, path: KeyPath = ()) -> None:
-    """Before decoding, by the schema: unknown and missing keys; NaN, infinities (except where the
-    schema allows them) and |x| > MAX_MAGNITUDE anywhere."""
-    if isinstance(value, dict):
-        fields = _fields(info)
-        if fields is not None:
-            for key in value:
-                if key not in fields:
-                    raise ctx.error(path + (key,), "unknown key", f"keys {', '.join(fields)}")
-            for key, f in fields.items():
-                if f.required and key not in value:
-                    raise ctx.error(path + (key,), "required key is missing")
-        for key, v in value.items():
-            _check_raw(ctx, v, _child(info, key), path + (key,))
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            _check_raw(ctx, v, _child(info, i), path + (i,))
-    elif isinstance(value, float) and not math.isfinite(value):
-        if value == math.inf and INFINITY_ALLOWED.items() <= _unwrap(info)[2].items():
-            return
-        raise ctx.error(path, f"{value} is not allowed, numbers must be finite")
-    elif isinstance(value, (int, float)) and not isinstance(value, bool) and abs(value) > MAX_MAGNITUDE:
-        raise ctx.error(
-            path, f"{_shown(value)} is too large, numbers must have magnitude <= {MAX_MAGNITUDE:g}"
-        )
-
-
-def _decode_error(ctx: _Context, exc: msgspec.ValidationError, raw: dict) -> PresetError:
-    """A ValidationError as a PresetError: the path from msgspec, the reason from the schema (a type
-    or bound the value misses) or from the ArmParams/Segment check that refused it."""
-    path = _error_path(exc)
-    cause = exc.__cause__
-    if isinstance(cause, ValueError):  # raised by a dataclass's __post_init__
-        if isinstance(cause, FieldError):
-            path += (cause.field,)
-        return ctx.error(path, str(cause))
-    info = ctx.schema
-    for key in path:
-        info = _child(info, key)
-    try:
-        got = f", got {_shown(_value_at(raw, path))}"
-    except (KeyError, IndexError, TypeError):
-        got = ""
-    return ctx.error(path, f"expected {_what(info)}{got}")
-
-
-def _schedule(ctx: _Context, inputs: _Inputs) -> Schedule:
+def _schedule(ctx: ErrorContext, inputs: _Inputs) -> Schedule:
     channels = tuple(getattr(inputs, name) for name in CHANNEL_NAMES)
     try:
         return Schedule(channels)
@@ -377,28 +187,26 @@ def _schedule(ctx: _Context, inputs: _Inputs) -> Schedule:
         a, b = segments[exc.other], segments[exc.index]
         raise ctx.error(
             ("inputs", name, exc.index),
-            f"overlaps {_format(('inputs', name, exc.other))}: "
+            f"overlaps {format_path(('inputs', name, exc.other))}: "
             f"[{b.start}, {b.end}) s and [{a.start}, {a.end}) s",
         ) from None
 
 
-def _check_run(ctx: _Context, run: _Run) -> None:
+def _check_run(ctx: ErrorContext, run: _Run) -> None:
     try:
         grid_intervals(run.t_end, run.dt)
     except TimeGridError as exc:
         raise ctx.error(("run", exc.key), str(exc)) from None
 
 
-def _check_initial(ctx: _Context, initial: _Initial, params: ArmParams) -> None:
-    for i, d in enumerate(initial.q0[:3]):
-        if d <= params.min_length:
-            raise ctx.error(
-                ("initial", "q0", i),
-                f"section length d{i + 1} = {d} m must be > params.min_length = {params.min_length} m",
-            )
+def _check_initial(ctx: ErrorContext, initial: _Initial, params: ArmParams) -> None:
+    i = short_section(initial.q0, params.min_length)
+    if i is not None:
+        message = short_section_message(initial.q0, i, "params.min_length", params.min_length)
+        raise ctx.error(("initial", "q0", i), message)
 
 
-def _check_controller(ctx: _Context, controller: Controller | None, params: ArmParams, q0) -> None:
+def _check_controller(ctx: ErrorContext, controller: Controller | None, params: ArmParams, q0) -> None:
     """What only the arm can tell: a set point or posture with a section not above min_length."""
     if controller is None:
         return
@@ -406,12 +214,10 @@ def _check_controller(ctx: _Context, controller: Controller | None, params: ArmP
         value = getattr(controller, key)
         if value is None:
             continue
-        for i, d in enumerate(value[:3]):
-            if d <= params.min_length:
-                raise ctx.error(
-                    ("controller", key, i),
-                    f"section length d{i + 1} = {d} m must be > params.min_length = {params.min_length} m",
-                )
+        i = short_section(value, params.min_length)
+        if i is not None:
+            message = short_section_message(value, i, "params.min_length", params.min_length)
+            raise ctx.error(("controller", key, i), message)
     if controller.length_range is not None and controller.length_range[0] <= params.min_length:
         raise ctx.error(
             ("controller", "length_range", 0),
@@ -423,7 +229,7 @@ def _check_controller(ctx: _Context, controller: Controller | None, params: ArmP
         raise ctx.error(("controller",), str(exc)) from None
 
 
-def _check_description(ctx: _Context, text: str) -> str:
+def _check_description(ctx: ErrorContext, text: str) -> str:
     text = text.strip()
     if not text or "\n" in text:
         raise ctx.error(("description",), "must be one non-empty line")
@@ -466,7 +272,7 @@ def _default_tau_range(params: ArmParams, q0: np.ndarray, schedule: Schedule) ->
 
 def parse_preset(text: str, source: str, name: str) -> Preset:
     """A `Preset` from the text of a preset file; ``source`` names it in error messages."""
-    ctx = _Context(source)
+    ctx = preset_context(source)
     try:
         raw = tomllib.loads(text)
     except ValueError as exc:  # TOMLDecodeError, or an integer too long to convert
@@ -481,12 +287,8 @@ def preset_from_raw(raw: dict, source: str, name: str) -> Preset:
     document and check each run's through here); ``source`` names it in
     error messages.
     """
-    ctx = _Context(source)
-    _check_raw(ctx, raw, _SCHEMA)
-    try:
-        doc = msgspec.convert(raw, _Document)
-    except msgspec.ValidationError as exc:
-        raise _decode_error(ctx, exc, raw) from None
+    ctx = preset_context(source)
+    doc = decode(ctx, raw, _Document)
     description = _check_description(ctx, doc.description)
     params = doc.params
     _check_run(ctx, doc.run)
@@ -546,13 +348,14 @@ def _read(path: Path, source: str, name: str) -> Preset:
     return parse_preset(text, source, name)
 
 
-def _looks_like_path(arg: str) -> bool:
+def looks_like_path(arg: str) -> bool:
+    """Whether a preset argument names a file (it ends in .toml or has a folder), not a shipped preset."""
     return arg.endswith(".toml") or os.sep in arg or "/" in arg or (os.altsep or "/") in arg
 
 
 def load_preset(name_or_path: str | os.PathLike) -> Preset:
     """A shipped preset by bare name (e.g. "octarm_interactive"), or the preset file at a path."""
-    if isinstance(name_or_path, os.PathLike) or _looks_like_path(str(name_or_path)):
+    if isinstance(name_or_path, os.PathLike) or looks_like_path(str(name_or_path)):
         path = Path(name_or_path)
         return _read(path, str(path), path.stem)
     name = str(name_or_path)

@@ -24,7 +24,8 @@ from typing import Any, Literal
 import msgspec
 import msgspec.inspect as mi
 
-from ..io.presets import _SCHEMA, KeyPath, _child, _Context, _fields, _format, _unwrap
+from ..io.presets import PRESET_SCHEMA
+from ..io.schema import ErrorContext, KeyPath, child_type, format_path, table_fields, unwrap
 from ..kernels import layout
 
 _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*")
@@ -113,11 +114,11 @@ def materialize(raw: dict, path: KeyPath) -> Any:
     Raises LookupError with the reason when there is no such value.
     """
     node: Any = raw
-    info: mi.Type | None = _SCHEMA
+    info: mi.Type | None = PRESET_SCHEMA
     for depth, key in enumerate(path):
-        here = _format(path[:depth]) or "the document"
+        here = format_path(path[:depth]) or "the document"
         if isinstance(key, str):
-            fields = _fields(info)
+            fields = table_fields(info)
             if not isinstance(node, dict) or fields is None:
                 raise LookupError(f"{here} is not a table")
             if key not in fields:
@@ -128,7 +129,7 @@ def materialize(raw: dict, path: KeyPath) -> Any:
                 node = _schema_default(fields[key])
                 if node is None:
                     raise LookupError(
-                        f"the base preset has no {_format(path[: depth + 1])} and it has no default"
+                        f"the base preset has no {format_path(path[: depth + 1])} and it has no default"
                     )
         else:
             if not isinstance(node, (list, tuple)):
@@ -136,7 +137,7 @@ def materialize(raw: dict, path: KeyPath) -> Any:
             if key >= len(node):
                 raise LookupError(f"{here} has {len(node)} entries (indices 0..{len(node) - 1})")
             node = node[key]
-        info = _child(info, key)
+        info = child_type(info, key)
     return node
 
 
@@ -171,7 +172,7 @@ def _target(raw: dict, path: KeyPath) -> Target:
     return Target("generic")
 
 
-def resolve(ctx: _Context, where: KeyPath, text: str, raw: dict) -> Key:
+def resolve(ctx: ErrorContext, where: KeyPath, text: str, raw: dict) -> Key:
     """The `Key` for ``text`` in a base preset's document ``raw``; ``where`` is the spec's key path
     (for the error, which names the sweep file through ``ctx``)."""
     path = parse_path(text)
@@ -183,10 +184,10 @@ def resolve(ctx: _Context, where: KeyPath, text: str, raw: dict) -> Key:
         value = materialize(raw, path)
     except LookupError as exc:
         raise ctx.error(where, f"{text}: {exc}", "a numeric key of the base preset") from None
-    info: mi.Type | None = _SCHEMA
+    info: mi.Type | None = PRESET_SCHEMA
     for key in path:
-        info = _child(info, key)
-    leaf = _unwrap(info)[0]
+        info = child_type(info, key)
+    leaf = unwrap(info)[0]
     if (
         not isinstance(leaf, (mi.FloatType, mi.IntType))
         or isinstance(value, bool)

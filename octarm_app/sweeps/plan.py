@@ -27,13 +27,13 @@ import math
 import time
 from dataclasses import dataclass, replace
 
-import msgspec.inspect as mi
 import numpy as np
 
 from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory, describe_status
-from ..io.presets import MAX_MAGNITUDE, PresetError, _Context, _what, preset_from_raw
+from ..io.presets import PresetError, preset_context, preset_from_raw
+from ..io.schema import describe_type, out_of_bounds
 from ..kernels import batch as kb
 from ..kernels import layout
 from ..kernels.arm import arm_terms, trajectory_outputs_kernel
@@ -182,27 +182,9 @@ _load_arm_terms()
 # --------------------------------------------------------------------------- checks
 
 
-def _bounds_problem(leaf: mi.Type, x: np.ndarray) -> np.ndarray:
-    """Which values the schema refuses for a numeric leaf (NaN, inf, |x| > MAX_MAGNITUDE, its Meta bounds)."""
-    bad = ~np.isfinite(x) | (np.abs(x) > MAX_MAGNITUDE)
-    if isinstance(leaf, (mi.FloatType, mi.IntType)):
-        for bound, test in (
-            ("gt", np.less_equal),
-            ("ge", np.less),
-            ("lt", np.greater_equal),
-            ("le", np.greater),
-        ):
-            limit = getattr(leaf, bound)
-            if limit is not None:
-                bad |= test(x, limit)
-    if isinstance(leaf, mi.IntType):
-        bad |= x != np.round(x)
-    return bad
-
-
 def _check_fast(plan: Plan, values: np.ndarray, pvecs: np.ndarray, y0s: np.ndarray) -> list[str | None]:
     """Per run, None or why its preset would be refused: the same rules as `preset_from_raw`."""
-    ctx = _Context(plan.name)
+    ctx = preset_context(plan.name)
     problems: list[str | None] = [None] * values.shape[0]
 
     def mark(mask: np.ndarray, message) -> None:
@@ -213,9 +195,9 @@ def _check_fast(plan: Plan, values: np.ndarray, pvecs: np.ndarray, y0s: np.ndarr
     for j, key in enumerate(plan.keys):
         x = values[:, j]
         mark(
-            _bounds_problem(key.leaf, x),
+            out_of_bounds(key.leaf, x),
             lambda r, key=key, x=x: str(
-                ctx.error(key.path, f"expected {_what(key.leaf)}, got {float(x[r])!r}")
+                ctx.error(key.path, f"expected {describe_type(key.leaf)}, got {float(x[r])!r}")
             ),
         )
     swept = {k.path[:2] for k in plan.keys}

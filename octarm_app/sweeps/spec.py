@@ -54,14 +54,12 @@ from ..core.preset import Preset
 from ..io.presets import (
     BUILTIN_PREFIX,
     PresetError,
-    _check_raw,
-    _Context,
-    _decode_error,
-    _looks_like_path,
     load_preset,
+    looks_like_path,
     preset_dir,
     preset_from_raw,
 )
+from ..io.schema import ErrorContext, Table, decode
 from ..kernels.layout import Method
 from .keys import Key, plain, resolve
 
@@ -80,11 +78,7 @@ class SweepError(PresetError):
     """A sweep file that cannot be found or read; the message names the file, the key and what is allowed."""
 
 
-class _Table(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
-    pass
-
-
-class _Axis(_Table, frozen=True):
+class _Axis(Table, frozen=True):
     key: Annotated[str, Meta(description="a numeric key of the base preset, e.g. params.mass, initial.q0[2]")]
     values: (
         Annotated[tuple[float, ...], Meta(min_length=1, description="grid: an array of numbers")] | None
@@ -94,32 +88,33 @@ class _Axis(_Table, frozen=True):
     ) = None
 
 
-class _Sweep(_Table, frozen=True):
+class _Sweep(Table, frozen=True):
     axis: Annotated[tuple[_Axis, ...], Meta(min_length=1, description="one [[sweep.axis]] table per key")]
     method: Annotated[SweepMethod, Meta(description="how runs are drawn")] = "grid"
     samples: (
         Annotated[
-            int, Meta(gt=0, le=MAX_RUNS, description=f"random / latin_hypercube: runs, 1..{MAX_RUNS:,}")
+            int,
+            Meta(gt=0, le=MAX_RUNS, description=f"random / latin_hypercube: runs, 1..{MAX_RUNS:,}"),
         ]
         | None
     ) = None
     seed: Annotated[int, Meta(ge=0, description="random / latin_hypercube: an integer >= 0")] = 0
 
 
-class _Outputs(_Table, frozen=True):
+class _Outputs(Table, frozen=True):
     trajectory_every: (
         Annotated[float, Meta(gt=0, description="a number > 0 [s], a whole multiple of the base's run.dt")]
         | None
     ) = None
 
 
-class _RunOverride(_Table, frozen=True):
+class _RunOverride(Table, frozen=True):
     t_end: Annotated[float, Meta(gt=0, description="the runs' duration, a number > 0 [s]")] | None = None
     dt: Annotated[float, Meta(gt=0, description="the runs' time step, a number > 0 [s]")] | None = None
     method: Annotated[Method, Meta(description="the runs' integrator")] | None = None
 
 
-class _SweepDocument(_Table, frozen=True):
+class _SweepDocument(Table, frozen=True):
     base: Annotated[
         str, Meta(description="a shipped preset's name, or a preset file's path (relative to this file)")
     ]
@@ -214,16 +209,16 @@ def _read_text(path: Path, source: str) -> bytes:
         raise SweepError(f"{source}: cannot read ({exc.strerror})") from None
 
 
-def _base(ctx: _Context, base: str, folder: Path | None, run: _RunOverride) -> tuple[Preset, dict, str]:
+def _base(ctx: ErrorContext, base: str, folder: Path | None, run: _RunOverride) -> tuple[Preset, dict, str]:
     """The base preset (with the [run] overrides), its TOML document and the SHA-256 of its file."""
-    if _looks_like_path(base):
+    if looks_like_path(base):
         path = Path(base)
         if not path.is_absolute() and folder is not None:
             path = folder / path
     else:
         path = preset_dir() / f"{base.removeprefix(BUILTIN_PREFIX)}.toml"
     try:
-        preset = load_preset(path if _looks_like_path(base) else base)
+        preset = load_preset(path if looks_like_path(base) else base)
     except PresetError as exc:
         raise ctx.error(("base",), f"the base preset cannot be used: {exc}", "") from None
     data = path.read_bytes()
@@ -241,64 +236,53 @@ def _base(ctx: _Context, base: str, folder: Path | None, run: _RunOverride) -> t
 
 def parse_sweep(text: str, source: str, name: str, folder: Path | None = None) -> SweepSpec:
     """A `SweepSpec` from a sweep file's text; ``folder`` resolves a relative ``base`` path."""
-    ctx = _Context(source, SWEEP_SCHEMA)
+    ctx = ErrorContext(source, SWEEP_SCHEMA, SweepError)
     try:
         raw = tomllib.loads(text)
     except ValueError as exc:
         raise SweepError(f"{source}: not valid TOML: {exc}") from None
-    try:
-        _check_raw(ctx, raw, SWEEP_SCHEMA)
-        try:
-            doc = msgspec.convert(raw, _SweepDocument)
-        except msgspec.ValidationError as exc:
-            raise _decode_error(ctx, exc, raw) from None
-        preset, base_raw, sha = _base(ctx, doc.base, folder, doc.run)
-        sweep = doc.sweep
-        keys: list[Key] = []
-        axes: list[tuple[float, ...]] = []
-        for i, axis in enumerate(sweep.axis):
-            where = ("sweep", "axis", i)
-            key = resolve(ctx, where + ("key",), axis.key, base_raw)
-            if any(k.text == key.text for k in keys):
-                raise ctx.error(where + ("key",), f"{axis.key} is swept twice", "each key once")
-            keys.append(key)
-            if sweep.method == "grid":
-                if axis.values is None:
-                    raise ctx.error(where + ("values",), "a grid axis needs values", "an array of numbers")
-                if axis.range is not None:
-                    raise ctx.error(where + ("range",), "a grid axis takes values, not a range", "")
-                axes.append(axis.values)
-            else:
-                if axis.range is None:
-                    raise ctx.error(where + ("range",), f"a {sweep.method} axis needs a range", "[low, high]")
-                if axis.values is not None:
-                    raise ctx.error(
-                        where + ("values",), f"a {sweep.method} axis takes a range, not values", ""
-                    )
-                low, high = axis.range
-                if not low < high:
-                    raise ctx.error(where + ("range",), f"low = {low} must be < high = {high}", "[low, high]")
-                axes.append(axis.range)
+    doc = decode(ctx, raw, _SweepDocument)
+    preset, base_raw, sha = _base(ctx, doc.base, folder, doc.run)
+    sweep = doc.sweep
+    keys: list[Key] = []
+    axes: list[tuple[float, ...]] = []
+    for i, axis in enumerate(sweep.axis):
+        where = ("sweep", "axis", i)
+        key = resolve(ctx, where + ("key",), axis.key, base_raw)
+        if any(k.text == key.text for k in keys):
+            raise ctx.error(where + ("key",), f"{axis.key} is swept twice", "each key once")
+        keys.append(key)
         if sweep.method == "grid":
-            if sweep.samples is not None:
-                raise ctx.error(("sweep", "samples"), "only for random and latin_hypercube", "")
-            n = math.prod(len(v) for v in axes)
-            if n > MAX_RUNS:
-                raise ctx.error(("sweep", "axis"), f"the grid has {n:,} runs, more than {MAX_RUNS:,}", "")
-        elif sweep.samples is None:
-            raise ctx.error(("sweep", "samples"), f"required with method = {sweep.method!r}")
-        every = doc.outputs.trajectory_every
-        if every is not None:
-            stride = every / preset.dt
-            if abs(stride - round(stride)) > 1e-9 * stride or round(stride) < 1:
-                raise ctx.error(
-                    ("outputs", "trajectory_every"),
-                    f"{every} s is not a whole multiple of the base preset's run.dt = {preset.dt} s",
-                )
-    except SweepError:
-        raise
-    except PresetError as exc:  # _Context builds PresetErrors
-        raise SweepError(str(exc)) from None
+            if axis.values is None:
+                raise ctx.error(where + ("values",), "a grid axis needs values", "an array of numbers")
+            if axis.range is not None:
+                raise ctx.error(where + ("range",), "a grid axis takes values, not a range", "")
+            axes.append(axis.values)
+        else:
+            if axis.range is None:
+                raise ctx.error(where + ("range",), f"a {sweep.method} axis needs a range", "[low, high]")
+            if axis.values is not None:
+                raise ctx.error(where + ("values",), f"a {sweep.method} axis takes a range, not values", "")
+            low, high = axis.range
+            if not low < high:
+                raise ctx.error(where + ("range",), f"low = {low} must be < high = {high}", "[low, high]")
+            axes.append(axis.range)
+    if sweep.method == "grid":
+        if sweep.samples is not None:
+            raise ctx.error(("sweep", "samples"), "only for random and latin_hypercube", "")
+        n = math.prod(len(v) for v in axes)
+        if n > MAX_RUNS:
+            raise ctx.error(("sweep", "axis"), f"the grid has {n:,} runs, more than {MAX_RUNS:,}", "")
+    elif sweep.samples is None:
+        raise ctx.error(("sweep", "samples"), f"required with method = {sweep.method!r}")
+    every = doc.outputs.trajectory_every
+    if every is not None:
+        stride = every / preset.dt
+        if abs(stride - round(stride)) > 1e-9 * stride or round(stride) < 1:
+            raise ctx.error(
+                ("outputs", "trajectory_every"),
+                f"{every} s is not a whole multiple of the base preset's run.dt = {preset.dt} s",
+            )
     description = " ".join(doc.description.split())
     return SweepSpec(
         source=source,
@@ -330,7 +314,7 @@ def sweep_names() -> list[str]:
 
 def load_sweep(name_or_path: str | os.PathLike) -> SweepSpec:
     """A shipped sweep by bare name (e.g. "workspace_map"), or the sweep file at a path."""
-    if isinstance(name_or_path, os.PathLike) or _looks_like_path(str(name_or_path)):
+    if isinstance(name_or_path, os.PathLike) or looks_like_path(str(name_or_path)):
         path = Path(name_or_path)
         source, name = str(path), path.stem
     else:
