@@ -68,7 +68,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-MAX_RUNS = 10_000_000  # runs in one sweep
+MAX_SWEEP_RUNS = 10_000_000  # runs in one sweep
 SWEEP_FOLDER = "sweeps"  # shipped sweep files: static_presets/sweeps/NAME.toml
 
 SweepMethod = Literal["grid", "random", "latin_hypercube"]
@@ -94,7 +94,9 @@ class _Sweep(Table, frozen=True):
     samples: (
         Annotated[
             int,
-            Meta(gt=0, le=MAX_RUNS, description=f"random / latin_hypercube: runs, 1..{MAX_RUNS:,}"),
+            Meta(
+                gt=0, le=MAX_SWEEP_RUNS, description=f"random / latin_hypercube: runs, 1..{MAX_SWEEP_RUNS:,}"
+            ),
         ]
         | None
     ) = None
@@ -271,8 +273,8 @@ def parse_sweep(text: str, source: str, name: str, folder: Path | None = None) -
         if sweep.samples is not None:
             raise ctx.error(("sweep", "samples"), "only for random and latin_hypercube", "")
         n = math.prod(len(v) for v in axes)
-        if n > MAX_RUNS:
-            raise ctx.error(("sweep", "axis"), f"the grid has {n:,} runs, more than {MAX_RUNS:,}", "")
+        if n > MAX_SWEEP_RUNS:
+            raise ctx.error(("sweep", "axis"), f"the grid has {n:,} runs, more than {MAX_SWEEP_RUNS:,}", "")
     elif sweep.samples is None:
         raise ctx.error(("sweep", "samples"), f"required with method = {sweep.method!r}")
     every = doc.outputs.trajectory_every
