@@ -21,12 +21,23 @@ MIN_SECTION_LENGTH = 0.01
 """Default smallest admissible section length [m] (`ArmParams.min_length`)."""
 
 
+def first_short_sections(lengths: Sequence[float] | np.ndarray, min_length: float | np.ndarray) -> np.ndarray:
+    """Per row of ``lengths`` (shape (..., k), k >= 3: its first 3 entries are d1, d2, d3 [m]), the index
+    of the first section not above the row's ``min_length`` [m] (a number, or shape (...)), else -1.
+
+    "Not above" so that NaN counts as too short. The batch form of `short_section`
+    (a sweep checks a chunk of runs at once).
+    """
+    d = np.asarray(lengths, dtype=float)[..., :3]
+    short = ~(d > np.asarray(min_length, dtype=float)[..., None])
+    return np.where(short.any(axis=-1), short.argmax(axis=-1), -1)
+
+
 def short_section(lengths: Sequence[float] | np.ndarray, min_length: float) -> int | None:
-    """The index of the first section length [m] that is not above ``min_length`` [m], or None."""
-    for i, d in enumerate(np.asarray(lengths, dtype=float)[:3]):
-        if not d > min_length:  # also catches NaN
-            return i
-    return None
+    """The index of the first section length [m] (of the first 3 of ``lengths``) that is not above
+    ``min_length`` [m], or None."""
+    i = int(first_short_sections(lengths, min_length))
+    return None if i < 0 else i
 
 
 def short_section_message(

@@ -12,7 +12,7 @@ import numpy as np
 from msgspec import Meta
 
 from ..kernels import layout
-from .limits import MIN_SECTION_LENGTH
+from .limits import MIN_SECTION_LENGTH, first_short_sections
 
 MassDistribution = Literal["uniform", "per_section"]
 MASS_DISTRIBUTIONS = get_args(MassDistribution)
@@ -33,6 +33,45 @@ class FieldError(ValueError):
     def __init__(self, field: str, message: str):
         super().__init__(message)
         self.field = field
+
+
+# --------------------------------------------------------------------------- rules across fields
+# Written for a batch of parameter vectors (a sweep checks a chunk of runs at once), and used by
+# `ArmParams.__post_init__` on one: the two can never disagree.
+
+MASS_SUM_RTOL = 1e-9
+"""How closely explicit section masses must sum to the total mass (relative, as `math.isclose`)."""
+
+
+def rest_pose_too_short(rest_pose: np.ndarray, min_length: float | np.ndarray) -> np.ndarray:
+    """Whether each rest pose (shape (..., 6) [m, 1/m]) has a length not above its min_length [m]."""
+    return first_short_sections(rest_pose, min_length) >= 0
+
+
+def rest_pose_message(rest_pose: Sequence[float] | np.ndarray, min_length: float) -> str:
+    """What is wrong with a rest pose that `rest_pose_too_short` refuses."""
+    lengths = [float(x) for x in rest_pose[:3]]
+    return f"rest_pose lengths (first 3 entries) must be > min_length = {min_length} m, got {lengths}"
+
+
+def section_mass_sums(section_masses: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sums [kg], whether each differs from its mass [kg] by more than MASS_SUM_RTOL) of section masses
+    of shape (..., 3) [kg]; a sum is (m_1 + m_2) + m_3, the rounding of Python's ``sum``."""
+    masses = np.asarray(section_masses, dtype=float)
+    sums = masses[..., 0] + masses[..., 1] + masses[..., 2]
+    off = [
+        not math.isclose(s, m, rel_tol=MASS_SUM_RTOL)
+        for s, m in zip(sums.flat, np.broadcast_to(mass, sums.shape).flat)
+    ]
+    return sums, np.array(off, dtype=bool).reshape(sums.shape)
+
+
+def section_mass_message(total: float, mass: float) -> str:
+    """What is wrong with section masses summing to ``total`` [kg] when the mass is ``mass`` [kg]."""
+    return (
+        f"section_masses sum to {float(total)} kg but mass is {float(mass)} kg; "
+        "they must agree (to 1e-9 relative)"
+    )
 
 
 def _finite_tuple(name: str, value, length: int) -> tuple[float, ...]:
@@ -139,24 +178,17 @@ class ArmParams:
                 raise FieldError(
                     "section_masses", f"section_masses must each be > 0 kg, got {list(section_masses)}"
                 )
-            if not math.isclose(sum(section_masses), mass, rel_tol=1e-9):
-                raise FieldError(
-                    "section_masses",
-                    f"section_masses sum to {sum(section_masses)} kg but mass is {mass} kg; "
-                    "they must agree (to 1e-9 relative)",
-                )
+            total, off = section_mass_sums(np.array(section_masses), np.array(mass))
+            if off:
+                raise FieldError("section_masses", section_mass_message(float(total), mass))
         stiffness = _finite_tuple("stiffness", self.stiffness, 6)
         damping = _finite_tuple("damping", self.damping, 6)
         for name, values in (("stiffness", stiffness), ("damping", damping)):
             if min(values) < 0:
                 raise FieldError(name, f"{name} entries must each be >= 0, got {list(values)}")
         rest_pose = _finite_tuple("rest_pose", self.rest_pose, 6)
-        if min(rest_pose[:3]) <= min_length:
-            raise FieldError(
-                "rest_pose",
-                f"rest_pose lengths (first 3 entries) must be > min_length = {min_length} m, "
-                f"got {list(rest_pose[:3])}",
-            )
+        if rest_pose_too_short(np.array(rest_pose), min_length):
+            raise FieldError("rest_pose", rest_pose_message(rest_pose, min_length))
         gravity = _finite_tuple("gravity", self.gravity, 2)
         set_(self, "mass", mass)
         set_(self, "radius", radius)

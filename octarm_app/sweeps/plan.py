@@ -9,7 +9,7 @@ Two paths, chosen per sweep:
   and the base preset has no table beyond `FAST_TABLES`):
   the runs' parameter vectors, initial states and schedule tables are built
   with NumPy from the base preset's (one column written per key), checked at
-  once (`_check_fast`: each value against its key's schema bounds, then the
+  once (`fast_inputs`: each value against its key's schema bounds, then the
   rules between fields that `ArmParams` and the preset reader apply), and the
   valid runs go to the batch kernel (`kernels.batch`) in one call per chunk;
 - generic (any other key): per run, the base document is edited
@@ -23,7 +23,6 @@ its status, as `describe_status` says it; it never ends the chunk.
 from __future__ import annotations
 
 import copy
-import math
 import time
 from dataclasses import dataclass, replace
 
@@ -32,8 +31,7 @@ import numpy as np
 from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory, describe_status
-from ..io.presets import PresetError, preset_context, preset_from_raw
-from ..io.schema import describe_type, out_of_bounds
+from ..io.presets import PresetError, preset_from_raw
 from ..kernels import batch as kb
 from ..kernels import layout
 from ..kernels.arm import arm_terms, trajectory_outputs_kernel
@@ -46,24 +44,18 @@ from ..sim.simulate import (
     grid_intervals,
     simulate_preset,
 )
+from .fast_inputs import INVALID, fast_inputs, params_of
 from .keys import Key, set_value
 
+_SAMPLE = layout.SAMPLE_COLUMNS  # t, q, q', tau, tip x, z, angle, kinetic, potential energy
 SUMMARY_NUMBERS = (  # float columns of a summary row, after run, the keys and status
     ("t_final",)
-    + layout.STATE_NAMES
-    + tuple(f"{s}_dot" for s in layout.STATE_NAMES)
-    + ("tip_x", "tip_z", "tip_angle", "kinetic_energy", "potential_energy")
+    + _SAMPLE[layout.SAMPLE_Q.start : layout.SAMPLE_QD.stop]
+    + _SAMPLE[layout.SAMPLE_OUTPUTS]
     + ("min_section_length", "t_min_section_length")
 )
 SUMMARY_COUNTS = ("steps", "rejected_steps", "rhs_evaluations")
-TRAJECTORY_NUMBERS = (
-    ("t",)
-    + layout.STATE_NAMES
-    + tuple(f"{s}_dot" for s in layout.STATE_NAMES)
-    + layout.CHANNEL_NAMES
-    + ("tip_x", "tip_z", "tip_angle")
-)
-INVALID = "invalid: "  # prefix of the status of a run whose preset is refused
+TRAJECTORY_NUMBERS = _SAMPLE[: layout.SAMPLE_TAU.stop] + _SAMPLE[layout.SAMPLE_OUTPUTS][:3]  # up to the tip
 # The tables of a preset document that the fast path reproduces (the batch kernel runs params,
 # initial, run and inputs; description and sliders do not change a run). A base preset with any
 # other table (a [controller], say) takes the generic path, which runs what simulate_preset runs.
@@ -179,108 +171,11 @@ def _load_arm_terms() -> None:
 _load_arm_terms()
 
 
-# --------------------------------------------------------------------------- checks
-
-
-def _check_fast(plan: Plan, values: np.ndarray, pvecs: np.ndarray, y0s: np.ndarray) -> list[str | None]:
-    """Per run, None or why its preset would be refused: the same rules as `preset_from_raw`."""
-    ctx = preset_context(plan.name)
-    problems: list[str | None] = [None] * values.shape[0]
-
-    def mark(mask: np.ndarray, message) -> None:
-        for r in np.flatnonzero(mask):
-            if problems[r] is None:
-                problems[r] = INVALID + message(r)
-
-    for j, key in enumerate(plan.keys):
-        x = values[:, j]
-        mark(
-            out_of_bounds(key.leaf, x),
-            lambda r, key=key, x=x: str(
-                ctx.error(key.path, f"expected {describe_type(key.leaf)}, got {float(x[r])!r}")
-            ),
-        )
-    swept = {k.path[:2] for k in plan.keys}
-    min_length = pvecs[:, layout.P_MIN_LENGTH]
-    for i in range(3):  # io.presets._check_initial
-        mark(
-            y0s[:, i] <= min_length,
-            lambda r, i=i: str(
-                ctx.error(
-                    ("initial", "q0", i),
-                    f"section length d{i + 1} = {y0s[r, i]} m must be > "
-                    f"params.min_length = {min_length[r]} m",
-                )
-            ),
-        )
-    rest = pvecs[:, layout.P_REST : layout.P_REST + 3]
-    mark(  # ArmParams: rest_pose lengths
-        rest.min(axis=1) <= min_length,
-        lambda r: str(
-            ctx.error(
-                ("params", "rest_pose"),
-                f"rest_pose lengths (first 3 entries) must be > min_length = {min_length[r]} m, "
-                f"got {rest[r].tolist()}",
-            )
-        ),
-    )
-    if not plan.derived_section_masses and swept & {("params", "mass"), ("params", "section_masses")}:
-        masses = pvecs[:, layout.P_SECTION_MASS : layout.P_SECTION_MASS + 3]
-        total = pvecs[:, layout.P_MASS]
-        sums = masses.sum(axis=1)
-        off = np.array([not math.isclose(s, m, rel_tol=1e-9) for s, m in zip(sums, total)], dtype=bool)
-        mark(  # ArmParams: section_masses sum to mass
-            off,
-            lambda r: str(
-                ctx.error(
-                    ("params", "section_masses"),
-                    f"section_masses sum to {sums[r]} kg but mass is {total[r]} kg; "
-                    "they must agree (to 1e-9 relative)",
-                )
-            ),
-        )
-    return problems
-
-
-def fast_inputs(plan: Plan, values: np.ndarray):
-    """(y0s, pvecs, tables, problems) of runs with these values (n, n_keys), by the fast path."""
-    n = values.shape[0]
-    y0s = np.tile(plan.y0, (n, 1))
-    pvecs = np.tile(plan.pvec, (n, 1))
-    tables = np.tile(plan.table, (n, 1, 1))
-    for j, key in enumerate(plan.keys):
-        target = key.target
-        if target.kind == "param":
-            pvecs[:, target.slot] = values[:, j]
-            if target.slot == layout.P_MASS and plan.derived_section_masses:  # as ArmParams._pack
-                pvecs[:, layout.P_SECTION_MASS : layout.P_SECTION_MASS + 3] = (values[:, j] / 3.0)[:, None]
-        elif target.kind == "state":
-            y0s[:, target.slot] = values[:, j]
-        else:
-            tables[:, target.row, target.slot] = values[:, j]
-    return y0s, pvecs, tables, _check_fast(plan, values, pvecs, y0s)
-
-
 # --------------------------------------------------------------------------- running
 
 
 def _stride(plan: Plan, dt: float) -> int:
     return 0 if plan.stride_s is None else round(plan.stride_s / dt)
-
-
-def params_of(plan: Plan, values: np.ndarray) -> ArmParams:
-    """A fast-path run's ArmParams (the base's with its swept params.* values; it must be valid)."""
-    changes: dict = {}
-    for key, value in zip(plan.keys, values):
-        if key.target.kind == "param":
-            name = str(key.path[1])
-            if len(key.path) == 3:
-                entries = list(changes.get(name, getattr(plan.params, name)))
-                entries[int(key.path[2])] = float(value)
-                changes[name] = tuple(entries)
-            else:
-                changes[name] = float(value)
-    return plan.params.replace(**changes) if changes else plan.params
 
 
 def _row_numbers(t_final, y, tip, energies, min_len, t_min) -> list[float]:
