@@ -20,6 +20,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from ..kernels.layout import SAMPLE_Q, SAMPLE_QD
 from .trajectory_csv import COLUMNS, run_metadata, write_csv_stream
 
 COMPRESS_LEVEL = 1
@@ -53,8 +54,8 @@ def run_zip_bytes(
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=COMPRESS_LEVEL) as zf:
         with zf.open(f"{stem}.csv", "w", force_zip64=True) as entry:
             rows, sha = write_csv_stream(remember_first(chunks), entry, columns)
-        q0 = first[0][1:7].tolist() if first else None
-        qd0 = first[0][7:13].tolist() if first else None
+        q0 = first[0][SAMPLE_Q].tolist() if first else None
+        qd0 = first[0][SAMPLE_QD].tolist() if first else None
         meta = run_metadata(
             params, q0, qd0, info, csv_rows=rows, csv_sha256=sha, csv_name=f"{stem}.csv", columns=columns
         )

@@ -27,15 +27,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.limits import short_section
 from ..core.params import ArmParams
 from ..core.trajectory import Trajectory
-from ..kernels.layout import CHANNEL_NAMES, STATE_NAMES
+from ..kernels.layout import SAMPLE_COLUMNS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
 from .trajectory_csv import sidecar_path
 
 MAX_RUN_BYTES = 64 * 2**20  # [bytes] of CSV text, after decompression (~150,000 rows of this project's CSV)
 MAX_RUN_ROWS = 1_000_000  # data rows
-REQUIRED = ("t",) + STATE_NAMES
-RATES = tuple(f"{s}_dot" for s in STATE_NAMES)
+REQUIRED = (SAMPLE_COLUMNS[SAMPLE_T],) + SAMPLE_COLUMNS[SAMPLE_Q]  # t, d1 .. k3
+RATES = SAMPLE_COLUMNS[SAMPLE_QD]  # d1_dot .. k3_dot
+INPUTS = SAMPLE_COLUMNS[SAMPLE_TAU]  # tau1 .. tau6
 
 
 class RunFileError(ValueError):
@@ -79,8 +81,8 @@ def read_run(data: bytes, name: str, params: ArmParams | None = None) -> Traject
         )
     wanted = list(REQUIRED)
     has_rates = all(c in header for c in RATES)
-    has_tau = all(c in header for c in CHANNEL_NAMES)
-    wanted += list(RATES) * has_rates + list(CHANNEL_NAMES) * has_tau
+    has_tau = all(c in header for c in INPUTS)
+    wanted += list(RATES) * has_rates + list(INPUTS) * has_tau
     index = [header.index(c) for c in wanted]
     values: list[list[float]] = []
     previous_t = -math.inf
@@ -111,21 +113,25 @@ def read_run(data: bytes, name: str, params: ArmParams | None = None) -> Traject
                     f"(previous {previous_t!r} s)"
                 )
             previous_t = numbers[0]
-            for j in range(3):
-                if numbers[1 + j] <= params.min_length:
-                    raise RunFileError(
-                        f"{name}: line {line}, column d{j + 1}: {numbers[1 + j]!r} m is not above "
-                        f"min_length = {params.min_length} m"
-                    )
+            j = short_section(numbers[1:4], params.min_length)  # d1, d2, d3 follow t
+            if j is not None:
+                raise RunFileError(
+                    f"{name}: line {line}, column d{j + 1}: {numbers[1 + j]!r} m is not above "
+                    f"min_length = {params.min_length} m"
+                )
             values.append(numbers)
     except csv.Error as exc:
         raise RunFileError(f"{name}: line {rows.line_num}: {exc}") from None
     if len(values) < 2:
         raise RunFileError(f"{name}: {len(values)} data row(s); a run needs at least 2")
     table = np.array(values)
-    t, q = table[:, 0], np.ascontiguousarray(table[:, 1:7])
-    qd = np.ascontiguousarray(table[:, 7:13]) if has_rates else np.gradient(q, t, axis=0, edge_order=2)
-    tau = np.ascontiguousarray(table[:, -6:]) if has_tau else np.zeros_like(q)
+
+    def column_block(names: tuple[str, ...]) -> np.ndarray:
+        return table[:, [wanted.index(c) for c in names]]  # a new C-ordered array
+
+    t, q = column_block(REQUIRED[:1])[:, 0], column_block(REQUIRED[1:])
+    qd = column_block(RATES) if has_rates else np.gradient(q, t, axis=0, edge_order=2)
+    tau = column_block(INPUTS) if has_tau else np.zeros_like(q)
     info = {"source": name, "rates": "from the file" if has_rates else "finite differences of q"}
     return Trajectory(t=t, q=q, qd=np.ascontiguousarray(qd), tau=tau, params=params, info=info)
 
