@@ -17,6 +17,7 @@ import pytest
 
 import octarm_app as oa
 from octarm_app import Schedule, Segment
+from octarm_app.io import atomic_files
 from octarm_app.io import trajectory_csv as tcsv
 from octarm_app.io.trajectory_csv import write_trajectory
 
@@ -184,7 +185,7 @@ def _interrupting_os(interrupt_on_call, mode):
 def test_interrupted_csv_write_leaves_no_partial_or_temp_file(traj, tmp_path, monkeypatch, mode, existing):
     """A KeyboardInterrupt while the CSV is being written: no partial out.csv, no temp files, old file kept.
 
-    The writer's ``os`` is replaced (only inside octarm_app.io.trajectory_csv) so
+    The writer's ``os`` is replaced (only inside octarm_app.io.atomic_files) so
     that the CSV's file receives half its bytes and then is interrupted (or is
     interrupted at fsync, before the rename). metadata=False isolates the CSV.
     """
@@ -193,7 +194,7 @@ def test_interrupted_csv_write_leaves_no_partial_or_temp_file(traj, tmp_path, mo
         old = oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3)
         write_trajectory(old, path, metadata=False)
         good = path.read_bytes()
-    monkeypatch.setattr(tcsv, "os", _interrupting_os(1, mode))
+    monkeypatch.setattr(atomic_files, "os", _interrupting_os(1, mode))
     with pytest.raises(KeyboardInterrupt):
         write_trajectory(traj, path, metadata=False)
     monkeypatch.undo()
@@ -211,7 +212,7 @@ def test_interrupted_sidecar_write_keeps_existing_pair(traj, tmp_path, monkeypat
     old = oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3)
     write_trajectory(old, path)
     good_csv, good_json = path.read_bytes(), (tmp_path / "out.json").read_bytes()
-    monkeypatch.setattr(tcsv, "os", _interrupting_os(2, mode))
+    monkeypatch.setattr(atomic_files, "os", _interrupting_os(2, mode))
     with pytest.raises(KeyboardInterrupt):
         write_trajectory(traj, path)
     monkeypatch.undo()
@@ -232,7 +233,7 @@ def test_interrupted_csv_write_keeps_csv_and_sidecar_consistent(traj, tmp_path, 
         old = oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3)
         write_trajectory(old, path)
         before = {name: (tmp_path / name).read_bytes() for name in ("out.csv", "out.json")}
-    monkeypatch.setattr(tcsv, "os", _interrupting_os(1, "write"))  # the first of the two files
+    monkeypatch.setattr(atomic_files, "os", _interrupting_os(1, "write"))  # the first of the two files
     with pytest.raises(KeyboardInterrupt):
         write_trajectory(traj, path)
     monkeypatch.undo()
@@ -519,7 +520,7 @@ def test_interrupted_between_the_two_renames_verify_reveals_it(traj, tmp_path, m
         old_json = side.read_bytes()
         assert tcsv.verify_trajectory_files(path) == []
     proxy, calls = _os_failing_replace(2)
-    monkeypatch.setattr(tcsv, "os", proxy)
+    monkeypatch.setattr(atomic_files, "os", proxy)
     with pytest.raises(KeyboardInterrupt):
         write_trajectory(traj, path)
     monkeypatch.undo()
@@ -551,7 +552,7 @@ def test_no_metadata_removes_the_old_sidecar_before_the_new_csv_is_renamed(traj,
     write_trajectory(oa.simulate(PARAMS, Q0, None, None, t_end=0.01, dt=1e-3), path)
     old_csv = path.read_bytes()
     proxy, _calls = _os_failing_replace(1)  # stop at the CSV's rename
-    monkeypatch.setattr(tcsv, "os", proxy)
+    monkeypatch.setattr(atomic_files, "os", proxy)
     with pytest.raises(KeyboardInterrupt):
         write_trajectory(traj, path, metadata=False)
     monkeypatch.undo()

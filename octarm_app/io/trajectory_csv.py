@@ -11,7 +11,7 @@ The sidecar (``out.csv`` -> ``out.json``; ``out.csv.gz`` -> ``out.json`` too)
 records how the run was made and, under ``"csv"``, the CSV's file name, its
 number of data rows and the SHA-256 of its uncompressed bytes (header
 included). `write_trajectory` writes both files to temporary files in the
-target folder, then renames the CSV into place, then the sidecar: an
+target folder (`atomic_files`), then renames the CSV into place, then the sidecar: an
 interruption never leaves a partial file under either name, and if it falls
 between the two renames the new CSV sits beside an older sidecar whose
 checksum does not match it, which `verify_trajectory_files` (and
@@ -20,14 +20,12 @@ checksum does not match it, which `verify_trajectory_files` (and
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 import gzip
 import hashlib
 import io
 import json
 import os
-import tempfile
 import zlib
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -40,6 +38,8 @@ import numpy as np
 from .._version import __version__
 from ..core.params import ArmParams
 from ..kernels.layout import CONTROL_COLUMNS, CONTROL_UNITS, SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
+from .atomic_files import TempFile, renamed_into_place
+from .atomic_files import atomic_write_bytes as atomic_write_bytes  # where the command line has it
 
 if TYPE_CHECKING:
     from _typeshed import SupportsWrite
@@ -232,73 +232,8 @@ def sidecar_path(csv_path: str | Path) -> Path:
     return path.with_suffix(".json")
 
 
-# --------------------------------------------------------------------------- atomic files
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def _is_gzip_name(path: Path) -> bool:
     return path.name.lower().endswith(".gz")
-
-
-class _TempFile:
-    """A temporary file beside ``path`` with the usual mode, fsync'ed when done; unlinked on failure."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        fd, self.name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-        self.file = os.fdopen(fd, "wb")
-
-    def finish(self) -> None:
-        os.fchmod(self.file.fileno(), 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
-        self.file.flush()
-        os.fsync(self.file.fileno())
-        self.file.close()
-
-    def discard(self) -> None:
-        self.file.close()
-        try:
-            os.unlink(self.name)
-        except FileNotFoundError:  # already renamed into place
-            pass
-
-
-@contextlib.contextmanager
-def _renamed_into_place() -> Iterator[list[_TempFile]]:
-    """Collect complete temporary files; rename them into place in order, or discard them all."""
-    temps: list[_TempFile] = []
-    try:
-        yield temps
-        for temp in temps:
-            os.replace(temp.name, temp.path)
-    except BaseException:
-        for temp in temps:
-            temp.discard()
-        raise
-
-
-def atomic_write_files(files: dict[Path, bytes]) -> None:
-    """Write several files so that an interruption leaves none of them half-written.
-
-    Every file goes to a temporary file in its target folder first; only when
-    all are complete are they renamed into place, in the order given.
-    """
-    with _renamed_into_place() as temps:
-        for path, data in files.items():
-            temps.append(_TempFile(Path(path)))
-            temps[-1].file.write(data)
-            temps[-1].finish()
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write data to path through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    atomic_write_files({path: data})
-    return path
 
 
 def write_trajectory(traj: Trajectory, path: str | Path, metadata: bool = True) -> Path:
@@ -313,8 +248,8 @@ def write_trajectory(traj: Trajectory, path: str | Path, metadata: bool = True) 
     """
     path = Path(path)
     side = sidecar_path(path)
-    with _renamed_into_place() as temps:
-        csv_temp = _TempFile(path)
+    with renamed_into_place() as temps:
+        csv_temp = TempFile(path)
         temps.append(csv_temp)
         if _is_gzip_name(path):
             # mtime=0 and no file name in the gzip header: the same rows give the same bytes.
@@ -325,7 +260,7 @@ def write_trajectory(traj: Trajectory, path: str | Path, metadata: bool = True) 
         csv_temp.finish()
         if metadata:
             meta = trajectory_metadata(traj, csv_rows=rows, csv_sha256=sha, csv_name=path.name)
-            side_temp = _TempFile(side)
+            side_temp = TempFile(side)
             temps.append(side_temp)
             side_temp.file.write(json.dumps(meta, indent=2).encode())
             side_temp.finish()
