@@ -17,10 +17,10 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from octarm_app import cli
+from octarm_app import cli, simulate_preset
 from octarm_app.sweeps import load_sweep, run_sweep
 from octarm_app.sweeps.local import run_local
-from octarm_app.sweeps.plan import Plan, run_chunk
+from octarm_app.sweeps.plan import Plan, run_chunk, summarize
 from octarm_app.sweeps.results import CHUNKS, MANIFEST, SUMMARY, WALL_TIME
 from octarm_app.sweeps.runner import chunk_size
 
@@ -74,6 +74,37 @@ def cli_command() -> list[str]:
 def comparable(table):
     """Every column but the wall time (which differs between any two executions)."""
     return table.drop_columns([WALL_TIME])
+
+
+# --------------------------------------------------------------------------- chunking
+
+
+def test_the_pilot_run_takes_the_sweeps_path_so_a_closed_loop_base_runs_its_controller(tmp_path):
+    """Chunks are sized from one run of the base preset (`run_chunk(..., base_only=True)`). It must be
+    the run the sweep makes: a base with a [controller] goes the generic path (the batch kernel has no
+    controller), so its pilot is the closed loop `simulate_preset` runs, steps and all."""
+    spec = load_sweep(
+        write(
+            tmp_path,
+            """
+            base = "control_tip_setpoint"
+            [run]
+            t_end = 0.5
+            method = "adaptive"
+            [sweep]
+            [[sweep.axis]]
+            key = "params.mass"
+            values = [1.0, 1.5]
+            """,
+        )
+    )
+    plan = Plan.build(spec.keys, spec.base, spec.base_raw, "adaptive", None)
+    assert not plan.fast, "a [controller] base takes the generic path"
+    pilot = run_chunk(plan, 0, 0, np.zeros((1, len(plan.keys))), base_only=True)
+    numbers, counts = summarize(simulate_preset(spec.base, method="adaptive"))
+    assert pilot.status == ("ok",)
+    assert pilot.counts[0].tolist() == counts, "the pilot's steps and rhs evaluations are the closed loop's"
+    np.testing.assert_array_equal(pilot.numbers[0], numbers)
 
 
 # --------------------------------------------------------------------------- command line

@@ -327,8 +327,8 @@ def run_chunk(
     ``base_only``: run the base preset itself, once (``values`` is ignored).
     """
     values = np.ascontiguousarray(values, dtype=float)
-    if base_only:
-        plan = replace(plan, keys=(), fast=plan.method != "scipy")
+    if base_only:  # by the sweep's own path: a base the batch kernel cannot run goes the generic one
+        plan = replace(plan, keys=())
         values = np.zeros((1, 0))
     if plan.fast:
         return _fast_chunk(plan, chunk, start, values, parallel)
