@@ -32,7 +32,8 @@ are the schema: the constraints, and the allowed values a message shows.
 Unknown keys, missing keys, wrong types, wrong lengths, NaN or infinite
 numbers and values out of range are refused with a `PresetError` that names
 the file, the key path (``params.stiffness[2]``, ``inputs.tau3[0].kind``) and
-the allowed values. Nothing in a file is ever evaluated as code.
+the allowed values (`octarm_app.io.schema` reads the annotations back and
+words the messages). Nothing in a file is ever evaluated as code.
 
 Two limits keep a preset's numbers from overflowing downstream (in the
 model's products of masses, stiffnesses and lengths, and in the slider

@@ -2,12 +2,12 @@
 
 A swept key must name a numeric leaf of the base preset: one its file holds,
 or one the preset schema (`octarm_app.io.presets`) allows with a default (a
-``[params]`` field absent from the file). The schema is read, not copied: a
+``[params]`` field absent from the file). The schema is read (`io.schema`), not copied: a
 table a later version adds to presets (e.g. ``[controller]``) is sweepable
 as soon as the schema has it.
 
 Each key also gets a `Target`: where its value lands in what the kernels
-take. The fast path (`octarm_app.sweeps.plan`) writes a run's values straight
+take. The fast path (`octarm_app.sweeps.fast_inputs`) writes a run's values straight
 into its parameter vector, initial state or schedule table; every other key
 (``run.*``, ``sliders.*``, a segment's ``start``/``end``/``rise``, tables the
 fast path does not know) is "generic": the run's document is edited and read

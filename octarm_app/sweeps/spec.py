@@ -19,7 +19,7 @@ A sweep file is TOML::
     [run]                             # optional: change the base preset's [run] for every run
     t_end = 5.0                       # [s]; also dt [s] and method ("rk4" | "adaptive" | "scipy")
 
-It is decoded like a preset (`octarm_app.io.presets`): msgspec Structs whose
+It is decoded like a preset (`octarm_app.io.schema`): msgspec Structs whose
 annotations are the schema, and a `SweepError` that names the file, the key
 path and what is allowed, e.g. ``s.toml: sweep.axis[1].key: params.mas: unknown
 key (allowed: keys mass, radius, ...)``.
