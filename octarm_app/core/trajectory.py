@@ -26,7 +26,12 @@ class SimulationError(RuntimeError):
 
 
 def describe_status(status: int, t: float, y: np.ndarray, params: ArmParams) -> str:
-    """A sentence that says why integration stopped near time t, and what to do."""
+    """A sentence that says why integration stopped near time t, and what to do ("ok" for `STATUS_OK`).
+
+    A code the kernels do not define is named as unknown: a run that stopped must never read "ok".
+    """
+    if status == layout.STATUS_OK:
+        return "ok"
     at = f"at t = {t:.6g} s"
     if status == layout.STATUS_MIN_LENGTH:
         i = int(np.argmin(y[:3]))
@@ -48,7 +53,7 @@ def describe_status(status: int, t: float, y: np.ndarray, params: ArmParams) -> 
         )
     if status == layout.STATUS_NOT_SPD:
         return f"the mass matrix stopped being positive definite {at}; reset, and lower the inputs"
-    return "ok"
+    return f"integration stopped with an unknown status code {status} {at}"
 
 
 @dataclass(frozen=True)
