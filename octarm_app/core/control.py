@@ -26,7 +26,7 @@ from .params import ArmParams, FieldError, NonNegative, Positive, Vec2, Vec6, Ve
 
 ControllerKind = Literal["joint_pd", "computed_torque", "tip_impedance"]
 CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerKind)
-KIND_CODES = {
+CONTROLLER_KIND_CODES = {
     "joint_pd": layout.CTRL_JOINT_PD,
     "computed_torque": layout.CTRL_COMPUTED_TORQUE,
     "tip_impedance": layout.CTRL_TIP_IMPEDANCE,
@@ -232,7 +232,7 @@ def control_vector(controller: Controller, params: ArmParams, q0, tau_limit=None
     G = np.empty(6)
     arm.arm_terms(posture, np.zeros(6), params.to_vector(), M, h, G)
     ell = float(posture[:3].mean())
-    c[layout.C_KIND] = KIND_CODES[controller.kind]
+    c[layout.C_KIND] = CONTROLLER_KIND_CODES[controller.kind]
     if controller.path is not None:
         c[layout.C_TARGET_KIND] = layout.TARGET_CIRCLE
         c[layout.C_TARGET : layout.C_TARGET + 2] = controller.path.center

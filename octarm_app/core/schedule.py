@@ -24,7 +24,7 @@ from ..kernels.layout import CHANNEL_NAMES
 from .params import FieldError
 
 SegmentKind = Literal["constant", "step", "ramp", "sine", "smooth_pulse"]
-KIND_CODES = {
+SEGMENT_KIND_CODES = {
     "constant": layout.KIND_CONSTANT,
     "step": layout.KIND_CONSTANT,  # a constant that switches on at `start` (and off at `end`)
     "ramp": layout.KIND_RAMP,
@@ -77,8 +77,8 @@ class Segment:
     ] = 0.0
 
     def __post_init__(self) -> None:
-        if self.kind not in KIND_CODES:
-            raise FieldError("kind", f"kind must be one of {tuple(KIND_CODES)}, got {self.kind!r}")
+        if self.kind not in SEGMENT_KIND_CODES:
+            raise FieldError("kind", f"kind must be one of {tuple(SEGMENT_KIND_CODES)}, got {self.kind!r}")
         for name in ("value", "end_value", "amplitude", "frequency", "phase", "rise", "start"):
             x = getattr(self, name)
             if not isinstance(x, (int, float)) or isinstance(x, bool) or not math.isfinite(x):
@@ -103,7 +103,7 @@ class Segment:
     def row(self, channel: int) -> list[float]:
         r = [0.0] * layout.N_COLS
         r[layout.COL_CHANNEL] = channel
-        r[layout.COL_KIND] = KIND_CODES[self.kind]
+        r[layout.COL_KIND] = SEGMENT_KIND_CODES[self.kind]
         r[layout.COL_START] = self.start
         r[layout.COL_END] = self.end
         r[layout.COL_VALUE] = self.value

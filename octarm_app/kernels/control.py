@@ -108,8 +108,8 @@ def target_at(t, cvec):
 
 
 @kernel
-def _dls_gain(Js, lam2, G):
-    """G (6, 2) = Js^T (Js Js^T + lam2 I)^-1 for Js (2, 6): the damped least-squares inverse."""
+def _dls_inverse(Js, lam2, Js_pinv):
+    """Js_pinv (6, 2) = Js^T (Js Js^T + lam2 I)^-1 for Js (2, 6): the damped least-squares inverse."""
     a = lam2
     b = 0.0
     d = lam2
@@ -119,20 +119,20 @@ def _dls_gain(Js, lam2, G):
         d += Js[1, j] * Js[1, j]
     det = a * d - b * b
     for j in range(N_DOF):
-        G[j, 0] = (d * Js[0, j] - b * Js[1, j]) / det
-        G[j, 1] = (a * Js[1, j] - b * Js[0, j]) / det
+        Js_pinv[j, 0] = (d * Js[0, j] - b * Js[1, j]) / det
+        Js_pinv[j, 1] = (a * Js[1, j] - b * Js[0, j]) / det
 
 
 @kernel
-def _project_out(Js, G, x):
-    """x -= G (Js x): remove from x (6) what the task sees (G = `_dls_gain` of Js)."""
+def _project_out(Js, Js_pinv, x):
+    """x -= Js_pinv (Js x): remove from x (6) what the task sees (Js_pinv = `_dls_inverse` of Js)."""
     v0 = 0.0
     v1 = 0.0
     for j in range(N_DOF):
         v0 += Js[0, j] * x[j]
         v1 += Js[1, j] * x[j]
     for j in range(N_DOF):
-        x[j] -= G[j, 0] * v0 + G[j, 1] * v1
+        x[j] -= Js_pinv[j, 0] * v0 + Js_pinv[j, 1] * v1
 
 
 @kernel
@@ -212,7 +212,7 @@ def reference_step(t, q, cvec, cstate, J):
     ax -= bias[0]
     az -= bias[1]
     Js = np.empty((2, N_DOF))
-    G = np.empty((N_DOF, 2))
+    Js_pinv = np.empty((N_DOF, 2))
     x_acc = np.empty(N_DOF)
     null = np.empty(N_DOF)
     free = np.ones(N_DOF)
@@ -227,11 +227,11 @@ def reference_step(t, q, cvec, cstate, J):
             Js[0, j] = J[0, j] * scale * free[j]
             Js[1, j] = J[1, j] * scale * free[j]
             null[j] = free[j] * (wn * wn * (cvec[C_POSTURE + j] - qr[j]) - 2.0 * wn * qrd[j]) / scale
-        _dls_gain(Js, lam2, G)
-        _project_out(Js, G, null)
+        _dls_inverse(Js, lam2, Js_pinv)
+        _project_out(Js, Js_pinv, null)
         changed = False
         for j in range(N_DOF):
-            x_acc[j] = G[j, 0] * ax + G[j, 1] * az + null[j]
+            x_acc[j] = Js_pinv[j, 0] * ax + Js_pinv[j, 1] * az + null[j]
             if free[j] == 1.0 and _at_bound(j, qr[j], x_acc[j], cvec):
                 free[j] = 0.0
                 changed = True
