@@ -260,3 +260,20 @@ def test_every_gain_the_app_offers_keeps_every_shipped_arm_in_its_domain(preset)
                 traj = simulate(p.params, p.q0, tau=controller, t_end=3.0)
                 assert traj.info["status"] == "ok"
                 assert np.all(np.isfinite(traj.q))
+
+
+def test_reference_lengths_keep_one_floor_above_min_length():
+    """The reference never gives a section less than `reference_length_floor` (2 x min_length): the
+    default range keeps it, and an explicit length_range below it is refused, not silently raised."""
+    from octarm_app.core.control import REFERENCE_LENGTH_MARGIN, reference_length_floor
+
+    floor = reference_length_floor(ARM.params.min_length)
+    assert floor == REFERENCE_LENGTH_MARGIN * ARM.params.min_length > ARM.params.min_length
+    short = (0.02,) * 3 + (0.0,) * 3  # a posture whose half-lengths fall below the floor
+    assert default_length_range(ARM.params, short)[0] == floor
+    at_floor = control_vector(JointPD(target=(0.7, 0.2), length_range=(floor, 0.5)), ARM.params, ARM.q0)
+    assert at_floor[layout.C_LENGTH_MIN] == floor
+    below = JointPD(target=(0.7, 0.2), length_range=(0.99 * floor, 0.5))
+    with pytest.raises(FieldError, match=r"length_range\[0\].*min_length") as info:
+        control_vector(below, ARM.params, ARM.q0)
+    assert info.value.field == "length_range"

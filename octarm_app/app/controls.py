@@ -27,6 +27,7 @@ from typing import Any
 import viser
 from viser import _messages
 
+from ..core.control import CONTROLLER_LABELS
 from ..core.preset import Preset
 from ..io.downloads import csv_gz_bytes, run_zip_bytes
 from ..live import engine as eng
@@ -50,12 +51,7 @@ log = logging.getLogger(__name__)
 QUIET_SECONDS = 0.15  # [s] without edits before a widget is set back to the engine's value
 RUN_BUTTONS = ("Play", "Pause", "Step 10 ms", "Reset")
 INPUT_SOURCE_LABELS = {"sliders": "sliders", "schedule": "preset schedule"}
-CONTROL_MODE_LABELS = {
-    "manual": "manual (torque sliders)",
-    "joint_pd": "joint PD",
-    "computed_torque": "computed torque",
-    "tip_impedance": "tip impedance",
-}
+CONTROL_MODE_LABELS = {"manual": "manual (torque sliders)", **CONTROLLER_LABELS}
 assert tuple(CONTROL_MODE_LABELS) == CONTROL_MODE.options
 MAX_TRACKED_COMMANDS = 4096  # command sequence numbers remembered to route notices to their sender
 

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import math
 
+from ..core.control import CONTROLLER_LABELS
 from ..kernels.layout import K_OUT_OF_REACH, K_SATURATED, K_TIP_ERROR
 from ..live.engine import PHYSICS_DT, RECORD_EVERY, Snapshot
-
-MODE_NAMES = {"joint_pd": "joint PD", "computed_torque": "computed torque", "tip_impedance": "tip impedance"}
 
 
 def _vec(values, fmt: str = "{:+.4f}") -> str:
@@ -66,7 +65,7 @@ def format_control(snap: Snapshot) -> str:
         if snap.controllers_compiling:
             return "**Manual**: the torque sliders drive the arm. Compiling the controllers (first start)..."
         return "**Manual**: the torque sliders drive the arm. Choose a mode to control the tip."
-    name = MODE_NAMES.get(snap.control_mode, snap.control_mode)
+    name = CONTROLLER_LABELS.get(snap.control_mode, snap.control_mode)
     x, z = snap.target
     line = f"**{name}**: target ({x:+.4f}, {z:+.4f}) m"
     error = float(snap.control[K_TIP_ERROR])

@@ -22,6 +22,7 @@ import numpy as np
 from msgspec import Meta
 
 from ..kernels import arm, layout
+from .limits import short_section, short_section_message
 from .params import ArmParams, FieldError, NonNegative, Positive, Vec2, Vec6, Vec6Positive
 
 ControllerKind = Literal["joint_pd", "computed_torque", "tip_impedance"]
@@ -31,9 +32,26 @@ CONTROLLER_KIND_CODES = {
     "computed_torque": layout.CTRL_COMPUTED_TORQUE,
     "tip_impedance": layout.CTRL_TIP_IMPEDANCE,
 }
+CONTROLLER_LABELS: dict[str, str] = {
+    "joint_pd": "joint PD",
+    "computed_torque": "computed torque",
+    "tip_impedance": "tip impedance",
+}
+"""What the browser app calls each law (its mode menu, its status lines)."""
+
 DEFAULT_OMEGA = 20.0  # [rad/s] closed-loop bandwidth
 DEFAULT_ZETA = 1.0  # damping ratio
+OMEGA_MAX = 1000.0  # [rad/s] largest bandwidth (omega, reference_omega, posture_omega) a controller accepts
+ZETA_MAX = 10.0  # largest damping ratio a controller accepts
+SAMPLED_OMEGA_RANGE = (1.0, 100.0)
+"""[rad/s] The bandwidths every law holds at 1 kHz sampling on every shipped arm, with any damping
+ratio of `SAMPLED_ZETA_RANGE` (tests/test_control.py runs the corners): the browser app's slider."""
+SAMPLED_ZETA_RANGE = (0.1, 3.0)
+"""The damping ratios of that box: the browser app's slider."""
 DEFAULT_BEND = math.pi / 2  # [rad] the reference bends a section of the posture's length by at most this
+REFERENCE_LENGTH_MARGIN = 2.0
+"""The reference's lengths stay at or above this times ``min_length``: the arm lags and overshoots the
+reference, and a section reaching ``min_length`` stops the run (`reference_length_floor`)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -90,14 +108,20 @@ class Controller:
     target: Annotated[Vec2, Meta(description="the tip target, 2 numbers [x, z in m]")] | None = None
     path: Annotated[Circle, Meta(description="a tip path table")] | None = None
     q_target: Annotated[Vec6, Meta(description="a joint set point, 6 numbers [m x3, 1/m x3]")] | None = None
-    omega: Annotated[Positive, Meta(le=1000, description="the closed-loop bandwidth [rad/s]")] = DEFAULT_OMEGA
-    zeta: Annotated[Positive, Meta(le=10, description="the damping ratio")] = DEFAULT_ZETA
+    omega: Annotated[Positive, Meta(le=OMEGA_MAX, description="the closed-loop bandwidth [rad/s]")] = (
+        DEFAULT_OMEGA
+    )
+    zeta: Annotated[Positive, Meta(le=ZETA_MAX, description="the damping ratio")] = DEFAULT_ZETA
     posture: Annotated[Vec6, Meta(description="the redundancy's rest shape [m x3, 1/m x3]")] | None = None
     length_range: Annotated[Vec2, Meta(description="[min, max] of the reference's lengths [m]")] | None = None
     curvature_max: Annotated[Positive, Meta(description="largest |k_i| of the reference [1/m]")] | None = None
     tau_limit: Annotated[Vec6Positive, Meta(description="6 torque limits > 0 [N x3, N m^2 x3]")] | None = None
-    reference_omega: Annotated[Positive, Meta(le=1000, description="the reference's bandwidth [rad/s]")] = 5.0
-    posture_omega: Annotated[NonNegative, Meta(le=1000, description="the posture's bandwidth [rad/s]")] = 2.0
+    reference_omega: Annotated[
+        Positive, Meta(le=OMEGA_MAX, description="the reference's bandwidth [rad/s]")
+    ] = 5.0
+    posture_omega: Annotated[
+        NonNegative, Meta(le=OMEGA_MAX, description="the posture's bandwidth [rad/s]")
+    ] = 2.0
     reference_accel: Annotated[Positive, Meta(description="the reference tip's top accel. [m/s^2]")] = 2.0
     dls_damping: Annotated[Positive, Meta(description="damping of the least squares [m]")] = 0.005
     reach_tolerance: Annotated[Positive, Meta(description="out-of-reach distance [m]")] = 1e-3
@@ -225,8 +249,16 @@ def control_vector(controller: Controller, params: ArmParams, q0, tau_limit=None
     c = np.zeros(layout.C_SIZE)
     # A writable copy: a read-only array (a preset's q0) would compile the kernels a second time.
     posture = np.array(controller.posture if controller.posture is not None else q0, dtype=float)
-    if posture.shape != (6,) or posture[:3].min() <= params.min_length:
-        raise FieldError("posture", f"posture must be 6 numbers with lengths > min_length, got {posture}")
+    if posture.shape != (6,):
+        raise FieldError("posture", f"posture must be 6 numbers, got {posture}")
+    short = short_section(posture, params.min_length)
+    if short is not None:
+        raise FieldError(
+            "posture", "posture: " + short_section_message(posture, short, "min_length", params.min_length)
+        )
+    problem = length_range_problem(controller.length_range, params.min_length)
+    if problem is not None:
+        raise FieldError("length_range", problem)
     M = np.empty((6, 6))
     h = np.empty(6)
     G = np.empty(6)
@@ -253,7 +285,7 @@ def control_vector(controller: Controller, params: ArmParams, q0, tau_limit=None
     limit = controller.tau_limit if controller.tau_limit is not None else tau_limit
     c[layout.C_TAU_LIMIT : layout.C_TAU_LIMIT + 6] = np.inf if limit is None else np.asarray(limit, float)
     lo, hi = controller.length_range or default_length_range(params, posture)
-    c[layout.C_LENGTH_MIN] = max(lo, params.min_length * 1.5)
+    c[layout.C_LENGTH_MIN] = lo
     c[layout.C_LENGTH_MAX] = hi
     c[layout.C_CURVATURE_MAX] = controller.curvature_max or DEFAULT_BEND / float(posture[:3].max())
     c[layout.C_REF_OMEGA] = controller.reference_omega
@@ -265,10 +297,30 @@ def control_vector(controller: Controller, params: ArmParams, q0, tau_limit=None
     return c
 
 
+def reference_length_floor(min_length: float) -> float:
+    """The shortest length [m] the reference may give a section of an arm with this ``min_length`` [m]."""
+    return REFERENCE_LENGTH_MARGIN * min_length
+
+
+def length_range_problem(length_range, min_length: float) -> str | None:
+    """What is wrong with a controller's ``length_range`` [m] on an arm with this ``min_length`` [m]; None
+    if nothing (or if it is None: the default range always keeps the floor)."""
+    if length_range is None:
+        return None
+    floor = reference_length_floor(min_length)
+    if not length_range[0] >= floor:
+        return (
+            f"length_range[0] = {length_range[0]} m must be >= {REFERENCE_LENGTH_MARGIN:g} x min_length "
+            f"= {floor:g} m (the arm lags the reference and stops at min_length)"
+        )
+    return None
+
+
 def default_length_range(params: ArmParams, posture) -> tuple[float, float]:
-    """Where the reference keeps the lengths unless told [m]: half to one and a half times the posture's."""
+    """Where the reference keeps the lengths unless told [m]: half to one and a half times the posture's,
+    and never below `reference_length_floor`."""
     d = np.asarray(posture, dtype=float)[:3]
-    return max(0.5 * float(d.min()), 2.0 * params.min_length), 1.5 * float(d.max())
+    return max(0.5 * float(d.min()), reference_length_floor(params.min_length)), 1.5 * float(d.max())
 
 
 def held_torque_table() -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.control import (
+    CONTROLLER_KINDS,
+    DEFAULT_OMEGA,
+    DEFAULT_ZETA,
+    SAMPLED_OMEGA_RANGE,
+    SAMPLED_ZETA_RANGE,
+)
 from ..core.limits import MAX_MAGNITUDE
 from ..kernels.layout import CHANNEL_UNITS
 
@@ -133,14 +140,9 @@ def _vector(
 
 SPEED = NumberInput("speed", "speed factor [x real time]", "x", 0.1, 10.0, 0.1, 1.0)
 INPUT_SOURCE = ChoiceInput("input_source", "input source", ("sliders", "schedule"), "sliders")
-CONTROL_MODE = ChoiceInput(
-    "control_mode",
-    "mode",
-    ("manual", "joint_pd", "computed_torque", "tip_impedance"),  # "manual": the torque sliders
-    "manual",
-)
-CONTROL_OMEGA = NumberInput("omega", "bandwidth [rad/s]", "rad/s", 1.0, 100.0, 0.5, 20.0)
-CONTROL_ZETA = NumberInput("zeta", "damping ratio", "1", 0.1, 3.0, 0.05, 1.0)
+CONTROL_MODE = ChoiceInput("control_mode", "mode", ("manual", *CONTROLLER_KINDS), "manual")  # manual: sliders
+CONTROL_OMEGA = NumberInput("omega", "bandwidth [rad/s]", "rad/s", *SAMPLED_OMEGA_RANGE, 0.5, DEFAULT_OMEGA)
+CONTROL_ZETA = NumberInput("zeta", "damping ratio", "1", *SAMPLED_ZETA_RANGE, 0.05, DEFAULT_ZETA)
 # The target may go anywhere the arm could ever be drawn; out-of-reach targets are the controller's to handle.
 TARGET_X = NumberInput("target_x", "target x [m]", "m", -5.0, 5.0, 0.001, 0.75)
 TARGET_Z = NumberInput("target_z", "target z [m]", "m", -5.0, 5.0, 0.001, 0.25)
