@@ -171,3 +171,39 @@ def test_set_state_below_min_length_is_refused_and_a_good_one_clears_a_stop():
     engine._apply(Step(0.1))
     t = engine.trajectory().t
     assert np.all(np.diff(t) > 0), "the recording's times still increase"
+
+
+@pytest.mark.parametrize(
+    "old, new, key, allowed",
+    [
+        ("omega = 20.0 ", "omega = 200.0 ", "controller.omega", "[1, 100] rad/s"),
+        ("zeta = 1.0 ", "zeta = 5.0 ", "controller.zeta", "[0.1, 3]"),
+    ],
+)
+def test_preset_gains_outside_the_sliders_are_refused_by_the_app(tmp_path, old, new, key, allowed):
+    """A preset may carry gains the GUI's sliders cannot show (omega <= 1000, zeta <= 10); the app refuses it
+    by name, since editing the other slider would post that value again and be refused every time."""
+    from octarm_app.io.presets import preset_dir
+    from octarm_app.live.inputs import check_preset_fits
+
+    text = (preset_dir() / "control_tip_circle.toml").read_text()
+    assert old in text
+    path = tmp_path / "fast_gains.toml"
+    path.write_text(text.replace(old, new, 1))
+    preset = load_preset(path)  # a valid preset: simulate and the CLI run it
+    with pytest.raises(InvalidCommandError) as info:
+        check_preset_fits(preset)
+    message = str(info.value)
+    assert message.startswith(f"{path}: ") and f"{key}:" in message and allowed in message, message
+
+
+def test_a_preset_controller_the_app_accepts_takes_edits_of_either_gain_slider():
+    from octarm_app.live.inputs import CONTROL_OMEGA, CONTROL_ZETA, check_preset_fits
+
+    preset = load_preset("control_tip_circle")
+    check_preset_fits(preset)
+    engine = SimEngine(preset)
+    omega, zeta = engine.snapshot().control_gains
+    engine._apply(SetControlGains(CONTROL_OMEGA.max, zeta))  # the bandwidth slider moved
+    engine._apply(SetControlGains(omega, CONTROL_ZETA.min))  # the damping slider moved
+    assert engine.snapshot().control_gains == (omega, CONTROL_ZETA.min)

@@ -235,7 +235,22 @@ def _positive(value: object) -> float:
 
 
 def check_preset_fits(preset) -> None:
-    """Refuse a preset whose parameters the app's widgets cannot show (names file and key)."""
+    """Refuse a preset whose parameters or controller gains the app's widgets cannot show (names file, key).
+
+    A controller may carry gains beyond the sliders' box (`CONTROL_OMEGA`, `CONTROL_ZETA`): that box is
+    what every law holds at the app's 1 kHz sampling, so the app refuses such a preset rather than widen
+    the box or clamp the gains (an edit of one slider posts both gains, so a value off its slider would
+    make every edit of the other refused). `simulate` and the CLI still run the preset.
+    """
+    controller = preset.controller
+    if controller is not None:
+        for spec in (CONTROL_OMEGA, CONTROL_ZETA):
+            try:
+                spec.check(getattr(controller, spec.key))
+            except InvalidCommandError as exc:
+                raise InvalidCommandError(
+                    f"{preset.source}: controller.{spec.key}: outside what the browser app offers: {exc}"
+                ) from None
     p = preset.params
     for key, spec in PARAM_INPUTS.items():
         value = getattr(p, key)
