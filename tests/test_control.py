@@ -121,7 +121,7 @@ def test_closed_loop_reaches_random_reachable_targets(law, target):
 def test_joint_pd_lyapunov_function_decreases(preset):
     """V = 1/2 q'^T M q' + 1/2 e^T Kp e is non-increasing along joint PD runs (docs/control.md).
 
-    With K (q - q_rest) + G compensated, V' = -q'^T (Kd + D) q' <= 0 by the
+    With D q' + K (q - q_rest) + G compensated, V' = -q'^T Kd q' <= 0 by the
     skew-symmetry of M' - 2V; sampled at 1 kHz the decrease holds to O(dt^2).
     """
     p = load_preset(preset)
@@ -277,3 +277,25 @@ def test_reference_lengths_keep_one_floor_above_min_length():
     with pytest.raises(FieldError, match=r"length_range\[0\].*min_length") as info:
         control_vector(below, ARM.params, ARM.q0)
     assert info.value.field == "length_range"
+
+
+@pytest.mark.parametrize("omega, zeta", [(10.0, 1.0), (20.0, 1.0), (50.0, 1.0), (20.0, 2.0)])
+def test_joint_pd_set_point_has_the_advertised_time_constant_on_every_coordinate(omega, zeta):
+    """Near the posture joint PD makes each coordinate e'' + 2 zeta omega e' + omega^2 e = 0
+    (docs/control.md), so from rest the error's integral is 2 zeta / omega times the step (integrate
+    the equation once).
+
+    The arm's own damping must be cancelled for this: on the default arm D_kk / M_kk (15-40 1/s) exceeds
+    2 zeta omega for the light modes, which left alone settle at ~D / (omega^2 M), seconds. What is left is
+    the 1 kHz sampling and M(q) != M(posture) along the motion: a few percent, within 15 %.
+    """
+    step = np.array([0.002, -0.001, 0.003, 0.03, -0.02, 0.04])  # [m x3, 1/m x3]: near the posture
+    q_target = ARM.q0 + step
+    law = JointPD(q_target=tuple(q_target), omega=omega, zeta=zeta, tau_limit=ARM.tau_range)
+    expected = 2.0 * zeta / omega  # [s]
+    traj = simulate(ARM.params, ARM.q0, tau=law, t_end=25.0 * expected)
+    assert not traj.control[:, layout.K_SATURATED].any()
+    relative = (q_target - traj.q) / step
+    time_constant = np.trapezoid(relative, traj.t, axis=0)  # [s], per coordinate
+    np.testing.assert_allclose(time_constant, expected, rtol=0.15)
+    assert np.abs(relative[-1]).max() < 1e-3, "settled on the set point"

@@ -185,11 +185,12 @@ class Controller:
 
 @dataclass(frozen=True, kw_only=True)
 class JointPD(Controller):
-    """Set-point regulation in q: PD plus compensation of the springs and gravity (docs/control.md).
+    """Set-point regulation in q: PD plus compensation of the damping, springs and gravity (docs/control.md).
 
-    tau = Kp (q_r - q) + Kd (q_r' - q') + K (q - q_rest) + G(q), with
-    Kp = omega^2 M(posture), Kd = 2 zeta omega M(posture) (constant). With a tip
-    target, q_r follows it by inverse kinematics.
+    tau = Kp (q_r - q) + Kd (q_r' - q') + D q' + K (q - q_rest) + G(q), with
+    Kp = omega^2 M(posture), Kd = 2 zeta omega M(posture) (constant): near the
+    posture every coordinate is a second-order system of bandwidth omega [rad/s]
+    and damping ratio zeta. With a tip target, q_r follows it by inverse kinematics.
     """
 
     kind: ControllerKind = field(default="joint_pd", init=False)

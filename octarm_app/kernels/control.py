@@ -321,11 +321,14 @@ def control_torque(t, y, pvec, cvec, cstate, tau, row):
         acc[j] = qrdd[j] + zw2 * (qrd[j] - qd[j]) + w * w * (qr[j] - q[j])
     for j in range(N_DOF):
         spring = pvec[P_STIFFNESS + j] * (q[j] - pvec[P_REST + j])
-        if kind == CTRL_JOINT_PD:  # constant gains omega^2 M(posture), 2 zeta omega M(posture)
+        if kind == CTRL_JOINT_PD:
+            # Constant gains omega^2 M(posture), 2 zeta omega M(posture), and the arm's own damping
+            # cancelled: left in, D >> 2 zeta omega M on the light curvature modes would make them
+            # overdamped, far slower than omega (docs/control.md).
             pd = 0.0
             for m in range(N_DOF):
                 pd += cvec[C_M_POSTURE + N_DOF * j + m] * (w * w * (qr[m] - q[m]) + zw2 * (qrd[m] - qd[m]))
-            tau[j] = pd + spring + G[j]
+            tau[j] = pd + pvec[P_DAMPING + j] * qd[j] + spring + G[j]
         else:
             inertial = 0.0
             for m in range(N_DOF):
