@@ -323,8 +323,8 @@ def control_torque(t, y, pvec, cvec, cstate, tau, row):
         spring = pvec[P_STIFFNESS + j] * (q[j] - pvec[P_REST + j])
         if kind == CTRL_JOINT_PD:
             # Constant gains omega^2 M(posture), 2 zeta omega M(posture), and the arm's own damping
-            # cancelled: left in, D >> 2 zeta omega M on the light curvature modes would make them
-            # overdamped, far slower than omega (docs/control.md).
+            # cancelled: left in, M^-1 D (up to hundreds of 1/s on the default arm, beyond 2 zeta omega)
+            # would make the light curvature modes overdamped, far slower than omega (docs/control.md).
             pd = 0.0
             for m in range(N_DOF):
                 pd += cvec[C_M_POSTURE + N_DOF * j + m] * (w * w * (qr[m] - q[m]) + zw2 * (qrd[m] - qd[m]))
