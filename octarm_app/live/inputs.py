@@ -23,6 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.control import (
+    CONTROLLER_KINDS,
+    DEFAULT_OMEGA,
+    DEFAULT_ZETA,
+    SAMPLED_OMEGA_RANGE,
+    SAMPLED_ZETA_RANGE,
+)
 from ..core.limits import MAX_MAGNITUDE
 from ..kernels.layout import CHANNEL_UNITS
 
@@ -133,14 +140,9 @@ def _vector(
 
 SPEED = NumberInput("speed", "speed factor [x real time]", "x", 0.1, 10.0, 0.1, 1.0)
 INPUT_SOURCE = ChoiceInput("input_source", "input source", ("sliders", "schedule"), "sliders")
-CONTROL_MODE = ChoiceInput(
-    "control_mode",
-    "mode",
-    ("manual", "joint_pd", "computed_torque", "tip_impedance"),  # "manual": the torque sliders
-    "manual",
-)
-CONTROL_OMEGA = NumberInput("omega", "bandwidth [rad/s]", "rad/s", 1.0, 100.0, 0.5, 20.0)
-CONTROL_ZETA = NumberInput("zeta", "damping ratio", "1", 0.1, 3.0, 0.05, 1.0)
+CONTROL_MODE = ChoiceInput("control_mode", "mode", ("manual", *CONTROLLER_KINDS), "manual")  # manual: sliders
+CONTROL_OMEGA = NumberInput("omega", "bandwidth [rad/s]", "rad/s", *SAMPLED_OMEGA_RANGE, 0.5, DEFAULT_OMEGA)
+CONTROL_ZETA = NumberInput("zeta", "damping ratio", "1", *SAMPLED_ZETA_RANGE, 0.05, DEFAULT_ZETA)
 # The target may go anywhere the arm could ever be drawn; out-of-reach targets are the controller's to handle.
 TARGET_X = NumberInput("target_x", "target x [m]", "m", -5.0, 5.0, 0.001, 0.75)
 TARGET_Z = NumberInput("target_z", "target z [m]", "m", -5.0, 5.0, 0.001, 0.25)
@@ -233,7 +235,22 @@ def _positive(value: object) -> float:
 
 
 def check_preset_fits(preset) -> None:
-    """Refuse a preset whose parameters the app's widgets cannot show (names file and key)."""
+    """Refuse a preset whose parameters or controller gains the app's widgets cannot show (names file, key).
+
+    A controller may carry gains beyond the sliders' box (`CONTROL_OMEGA`, `CONTROL_ZETA`): that box is
+    what every law holds at the app's 1 kHz sampling, so the app refuses such a preset rather than widen
+    the box or clamp the gains (an edit of one slider posts both gains, so a value off its slider would
+    make every edit of the other refused). `simulate` and the CLI still run the preset.
+    """
+    controller = preset.controller
+    if controller is not None:
+        for spec in (CONTROL_OMEGA, CONTROL_ZETA):
+            try:
+                spec.check(getattr(controller, spec.key))
+            except InvalidCommandError as exc:
+                raise InvalidCommandError(
+                    f"{preset.source}: controller.{spec.key}: outside what the browser app offers: {exc}"
+                ) from None
     p = preset.params
     for key, spec in PARAM_INPUTS.items():
         value = getattr(p, key)
