@@ -299,3 +299,16 @@ def test_joint_pd_set_point_has_the_advertised_time_constant_on_every_coordinate
     time_constant = np.trapezoid(relative, traj.t, axis=0)  # [s], per coordinate
     np.testing.assert_allclose(time_constant, expected, rtol=0.15)
     assert np.abs(relative[-1]).max() < 1e-3, "settled on the set point"
+
+
+def test_preset_with_a_length_range_below_the_floor_is_refused_with_its_key(tmp_path):
+    """The preset reader names controller.length_range[0] and the floor, as for every other bad key."""
+    from octarm_app.core.control import reference_length_floor
+    from octarm_app.io.presets import PresetError, preset_dir
+
+    text = (preset_dir() / "control_tip_setpoint.toml").read_text()
+    floor = reference_length_floor(ARM.params.min_length)
+    bad = tmp_path / "low.toml"
+    bad.write_text(text.replace("[controller]", f"[controller]\nlength_range = [{0.9 * floor}, 0.5]", 1))
+    with pytest.raises(PresetError, match=r"low\.toml: controller\.length_range\[0\]: .*min_length"):
+        load_preset(str(bad))

@@ -58,7 +58,7 @@ import msgspec.inspect as mi
 import numpy as np
 from msgspec import Meta
 
-from ..core.control import Controller, control_vector
+from ..core.control import Controller, control_vector, length_range_problem
 from ..core.limits import MAX_MAGNITUDE, short_section, short_section_message
 from ..core.model import mass_matrix
 from ..core.params import ArmParams, Vec6, Vec6Positive
@@ -219,11 +219,9 @@ def _check_controller(ctx: ErrorContext, controller: Controller | None, params: 
         if i is not None:
             message = short_section_message(value, i, "params.min_length", params.min_length)
             raise ctx.error(("controller", key, i), message)
-    if controller.length_range is not None and controller.length_range[0] <= params.min_length:
-        raise ctx.error(
-            ("controller", "length_range", 0),
-            f"{controller.length_range[0]} m must be > params.min_length = {params.min_length} m",
-        )
+    problem = length_range_problem(controller.length_range, params.min_length)
+    if problem is not None:
+        raise ctx.error(("controller", "length_range", 0), problem)
     try:
         control_vector(controller, params, q0)
     except (ValueError, np.linalg.LinAlgError) as exc:  # pragma: no cover - the checks above come first
