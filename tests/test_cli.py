@@ -298,7 +298,7 @@ def test_interrupt_in_process_leaves_the_old_file_untouched(tmp_path, monkeypatc
         if t_done > 1.0:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli._Progress, "__call__", interrupt)
+    monkeypatch.setattr(cli.preset_run.Progress, "__call__", interrupt)
     assert cli.main(["simulate", "paper_step_extension", "-o", str(out)]) == 130
     err = capsys.readouterr().err
     assert err.strip() == "octarm-app: interrupted; no CSV written"
@@ -349,7 +349,7 @@ def test_unwritable_output_is_a_one_line_error(tmp_path, monkeypatch, capsys):
     def refuse(traj, path, metadata=True):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(cli, "write_trajectory", refuse)
+    monkeypatch.setattr(cli.simulate, "write_trajectory", refuse)
     out = tmp_path / "x.csv"
     assert cli.main(["simulate", "paper_step_extension", "-o", str(out), "--t-end", "0.1"]) == 1
     err = capsys.readouterr().err
@@ -407,7 +407,7 @@ def test_sigterm_in_process_leaves_the_old_file_and_restores_the_handler(tmp_pat
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(1.0)  # the handler raises at the next bytecode; never reached in full
 
-    monkeypatch.setattr(cli._Progress, "__call__", terminate)
+    monkeypatch.setattr(cli.preset_run.Progress, "__call__", terminate)
     assert cli.main(["simulate", "paper_step_extension", "-o", str(out)]) == 143
     assert capsys.readouterr().err.strip() == "octarm-app: terminated; no CSV written"
     assert out.read_text() == "old\n"
@@ -417,14 +417,14 @@ def test_sigterm_in_process_leaves_the_old_file_and_restores_the_handler(tmp_pat
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_signal_while_writing_is_held_until_the_files_are_complete(tmp_path, monkeypatch, capsys, sig, code):
-    write = cli.write_trajectory
+    write = cli.simulate.write_trajectory
 
     def signalled_write(traj, path, metadata=True):
         os.kill(os.getpid(), sig)
         time.sleep(0.1)  # a handler that raised would have done so by now
         return write(traj, path, metadata=metadata)
 
-    monkeypatch.setattr(cli, "write_trajectory", signalled_write)
+    monkeypatch.setattr(cli.simulate, "write_trajectory", signalled_write)
     out = tmp_path / "out.csv"
     assert (
         cli.main(["simulate", "paper_step_extension", "-o", str(out), "--t-end", "0.5", "--no-progress"])
