@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import viser
-from viser import _messages
 
 from ..core.preset import Preset
 from ..io.downloads import csv_gz_bytes, run_zip_bytes
@@ -44,6 +43,7 @@ from ..live.inputs import (
     NumberInput,
 )
 from . import firewall
+from .viser_internals import publish_value
 
 log = logging.getLogger(__name__)
 
@@ -69,23 +69,6 @@ class Binding:
     pending_seq: int = 0  # last command posted from this widget
     edited_at: float = -math.inf  # [s, monotonic] last edit by a browser
     dirty: bool = field(default=False)  # a browser may show something else than the server
-
-
-def publish_value(handle, value) -> None:
-    """Set a widget's value and send it to every browser, even if the server already holds it.
-
-    viser's ``handle.value = x`` sends nothing when the server-side value is
-    already x, and runs the widget's callbacks; neither is wanted here.
-    """
-    state = handle._impl
-    current = state.value
-    value = (
-        tuple(type(c)(v) for c, v in zip(current, value))
-        if isinstance(current, tuple)
-        else type(current)(value)
-    )
-    state.value = value
-    state.gui_api._websock_interface.queue_message(_messages.GuiUpdateMessage(state.uuid, {"value": value}))
 
 
 def _same(a, b) -> bool:

@@ -20,20 +20,21 @@ values from ever being stored or broadcast.
 controls (the controller's target): a pose is checked and projected by the
 app before viser stores or echoes it.
 
-This uses private viser names (the websocket interface's handler table and
-``GuiApi._handle_gui_updates``); viser is pinned to 1.1.x for it, and
+The filters sit in front of viser's own handlers through
+`viser_internals` (the one module that touches viser's private names);
 tests/test_hostile_client.py checks the behaviour over a real websocket.
 """
 
 from __future__ import annotations
 
-import inspect
 import logging
 import math
 from collections.abc import Callable
 
 import viser
-from viser import _messages
+
+from . import viser_internals
+from .viser_internals import PoseCheck, widget_declaration
 
 log = logging.getLogger(__name__)
 
@@ -49,17 +50,16 @@ def _number_ok(x: object, lo: float | None, hi: float | None) -> bool:
 def value_fits(state, value: object) -> bool:
     """Whether ``value`` is one the widget can take, by its server-side props.
 
-    ``state`` is viser's handle state: the current value is ``state.value``,
-    the declared ``min``, ``max`` and ``options`` are in ``state.props``.
+    ``state`` is viser's handle state (`viser_internals.gui_state`): its current
+    value, and the ``min``, ``max`` and ``options`` the server declared.
     """
-    current = state.value
-    props = state.props
-    options = getattr(props, "options", None)
+    declared = widget_declaration(state)
+    current, options = declared.value, declared.options
     if isinstance(current, bool):
         return isinstance(value, bool)
     if isinstance(current, str):
         return isinstance(value, str) and (options is None or value in options)
-    lo, hi = getattr(props, "min", None), getattr(props, "max", None)
+    lo, hi = declared.min, declared.max
     if isinstance(current, (int, float)):
         return _number_ok(value, lo, hi)
     if isinstance(current, tuple):
@@ -73,30 +73,16 @@ def value_fits(state, value: object) -> bool:
 
 def install(server: viser.ViserServer, on_refused: Callable[[int, object], None]) -> None:
     """Put the value filter in front of viser's GUI update handler of ``server``."""
-    gui = server.gui
-    interface = gui._websock_interface
-    original = gui._handle_gui_updates
-    interface.unregister_handler(_messages.GuiUpdateMessage, original)
 
-    async def filtered(client_id, message: _messages.GuiUpdateMessage) -> None:
-        try:
-            handle = gui._gui_input_handle_from_uuid.get(message.uuid)
-            if handle is None or not isinstance(message.updates, dict):
-                return
-            state = handle._impl
-            if set(message.updates) != {"value"} or not value_fits(state, message.updates["value"]):
-                log.info("dropped a GUI update from client %s: %.200r", client_id, message.updates)
-                on_refused(client_id, handle)
-                return
-        except Exception:  # a malformed message: never let it reach viser's handler
-            log.info("dropped a malformed GUI update from client %s", client_id, exc_info=True)
-            return
-        await original(client_id, message)
+    def accept(client_id: int, handle: object, updates: dict) -> bool:
+        state = viser_internals.gui_state(handle)
+        if set(updates) != {"value"} or not value_fits(state, updates["value"]):
+            log.info("dropped a GUI update from client %s: %.200r", client_id, updates)
+            on_refused(client_id, handle)
+            return False
+        return True
 
-    interface.register_handler(_messages.GuiUpdateMessage, filtered)
-
-
-PoseCheck = Callable[[str, tuple, tuple], "tuple[tuple, tuple] | None"]
+    viser_internals.filter_gui_updates(server, accept)
 
 
 def install_pose_filter(
@@ -110,26 +96,4 @@ def install_pose_filter(
     a dropped message never reaches viser, and ``on_refused(client_id, name)``
     is told.
     """
-    interface = server.scene._websock_interface
-    cls = _messages.TransformControlsUpdateMessage
-    originals = list(interface._incoming_handlers.get(cls, []))
-    for handler in originals:
-        interface.unregister_handler(cls, handler)
-
-    async def filtered(client_id, message: _messages.TransformControlsUpdateMessage) -> None:
-        try:
-            pose = check(message.name, tuple(message.position), tuple(message.wxyz))
-        except Exception:  # a malformed message: never let it reach viser's handlers
-            log.info("dropped a malformed gizmo update from client %s", client_id, exc_info=True)
-            pose = None
-        if pose is None:
-            log.info("dropped a gizmo update from client %s: %.200r", client_id, message)
-            on_refused(client_id, str(getattr(message, "name", "")))
-            return
-        message.position, message.wxyz = pose
-        for handler in originals:
-            result = handler(client_id, message)
-            if inspect.isawaitable(result):
-                await result
-
-    interface.register_handler(cls, filtered)
+    viser_internals.filter_transform_controls(server, check, on_refused)
