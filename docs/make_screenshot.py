@@ -15,7 +15,6 @@ locks it to the live time and plays the live arm with the sliders pushed.
 
 from __future__ import annotations
 
-import shutil
 import sys
 import threading
 import time
@@ -24,20 +23,12 @@ from pathlib import Path
 from playwright.sync_api import sync_playwright
 
 from octarm_app.app import serve
+from octarm_app.app.headless import launch_options
 
 OUT = Path(__file__).with_name("screenshot.png")
 CONTROL_OUT = Path(__file__).with_name("control_screenshot.png")
 RUNS_OUT = Path(__file__).with_name("runs_screenshot.png")
 PLANE_HANDLE_RGB = (120, 216, 155)  # three.js TransformControls' x-z plane handle
-ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 
 def close_notifications(page) -> None:
@@ -107,7 +98,7 @@ def main() -> int:
         time.sleep(0.1)
     try:
         with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=shutil.which("chromium"), headless=True, args=ARGS)
+            browser = pw.chromium.launch(**launch_options())
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.goto(ready["url"])
             page.wait_for_function("!document.body.innerText.includes('Connecting')", timeout=60_000)

@@ -8,25 +8,15 @@ Needs Debian's ``chromium`` and the ``playwright`` package (never
 from __future__ import annotations
 
 import gzip
-import shutil
 import time
 
 import numpy as np
 import pytest
 
+from octarm_app.app.headless import chromium_path, launch_options
 from octarm_app.io.trajectory_csv import COLUMNS, read_trajectory_csv
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+CHROMIUM = chromium_path()
 
 pytestmark = [
     pytest.mark.browser,
@@ -50,7 +40,7 @@ def open_app(browser, url: str):
 @pytest.fixture
 def browser():
     with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        browser = pw.chromium.launch(**launch_options())
         yield browser
         browser.close()
 

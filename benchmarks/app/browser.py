@@ -11,24 +11,14 @@ from __future__ import annotations
 import importlib.metadata
 import itertools
 import re
-import shutil
 import time
 from pathlib import Path
 
+from octarm_app.app.headless import chromium_path, launch_options
+
 PAGE_JS = (Path(__file__).resolve().parent / "page_counters.js").read_text()
 
-# The same Chromium switches as tests/test_browser.py (Debian's chromium, software WebGL).
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+CHROMIUM = chromium_path()
 
 
 def skip_reason(no_browser: bool) -> str:
@@ -52,7 +42,7 @@ class Browser:
 
         self._pw = sync_playwright().start()
         t0 = time.monotonic()
-        self.browser = self._pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        self.browser = self._pw.chromium.launch(**launch_options())
         self.version = self.browser.version
         self.playwright_version = importlib.metadata.version("playwright")
         self.page = self.browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
