@@ -12,7 +12,7 @@ import pytest
 import viser
 
 from octarm_app import load_preset, simulate_preset
-from octarm_app.app.runs import MAX_RUNS, RunsPanel, display_name
+from octarm_app.app.runs import MAX_LOADED_RUNS, RunsPanel, display_name
 from octarm_app.core.model import backbone
 from octarm_app.io.trajectory_csv import csv_bytes
 from octarm_app.live import engine as eng
@@ -106,12 +106,12 @@ def test_bad_files_change_nothing_and_say_why(panel):
 def test_at_most_max_runs_and_remove(panel, run):
     p, _, _ = panel
     data = csv_bytes(run)
-    for _ in range(MAX_RUNS):
+    for _ in range(MAX_LOADED_RUNS):
         upload(p, "r.csv", data)
     client = upload(p, "one more.csv", data)
-    assert len(p.runs) == MAX_RUNS and "remove one first" in client.notes[0][1]
+    assert len(p.runs) == MAX_LOADED_RUNS and "remove one first" in client.notes[0][1]
     p._on_remove(SimpleNamespace(client=client), p.runs[0])
-    assert len(p.runs) == MAX_RUNS - 1
+    assert len(p.runs) == MAX_LOADED_RUNS - 1
 
 
 def test_save_recording_downloads_the_live_run_as_a_viser_file(panel):

@@ -30,7 +30,7 @@ from .controls import publish_value
 from .recording import record_run
 from .scene import ArmScene
 
-MAX_RUNS = 4  # loaded at once
+MAX_LOADED_RUNS = 4  # runs loaded in the Runs folder at once (a sweep's run limit is sweeps.spec.MAX_RUNS)
 PLAY_BUTTONS = ("Play", "Pause")
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
 
@@ -80,7 +80,7 @@ class RunsPanel:
             self.upload.on_upload(self._on_upload)
             gui.add_markdown(
                 f"A trajectory CSV (this app's, or any with t, d1..d3, k1..k3), at most "
-                f"{MAX_RUN_BYTES // 2**20} MB; {MAX_RUNS} runs at once."
+                f"{MAX_RUN_BYTES // 2**20} MB; {MAX_LOADED_RUNS} runs at once."
             )
             self.save = gui.add_button("Save recording (.viser)")
             self.save.on_click(self._on_save)
@@ -97,8 +97,10 @@ class RunsPanel:
             self._notify(event.client, "Not loaded", f"{name}: not a file")
             return
         with self._lock:
-            if len(self.runs) >= MAX_RUNS:
-                self._notify(event.client, "Not loaded", f"{MAX_RUNS} runs are loaded: remove one first")
+            if len(self.runs) >= MAX_LOADED_RUNS:
+                self._notify(
+                    event.client, "Not loaded", f"{MAX_LOADED_RUNS} runs are loaded: remove one first"
+                )
                 return
         try:
             traj = read_run(content, name, self._engine.snapshot().params)
