@@ -25,7 +25,17 @@ import viser
 
 from ..core.preset import Preset
 from ..io.presets import DEFAULT_PRESET, PresetError, list_presets, load_preset
-from ..kernels.layout import K_TIP_ERROR, N_SAMPLE_COLUMNS, SAMPLE_Q, SAMPLE_T, SAMPLE_TAU
+from ..kernels.layout import (
+    CHANNEL_NAMES,
+    K_TIP_ERROR,
+    N_DOF,
+    N_SAMPLE_COLUMNS,
+    N_SECTIONS,
+    SAMPLE_Q,
+    SAMPLE_T,
+    SAMPLE_TAU,
+    STATE_NAMES,
+)
 from ..live import engine as eng
 from ..live.inputs import InvalidCommandError, check_preset_fits
 from .controls import ControlPanel
@@ -44,6 +54,9 @@ PLOT_POINTS = 500  # points per series sent to the plots
 COMPILE_NOTICE_AFTER = 2.0  # [s] of warm-up before "compiling..." is printed (a cache load takes < 1 s)
 ERROR_NOTICE_SECONDS = 10.0  # [s] between two notices to the browsers about publisher errors
 OVERLAID = ("lengths", "curvatures")  # plots that also show a loaded run's values
+# Columns of q (and of tau, which acts on them): the sections' lengths, then their curvatures.
+LENGTHS = slice(0, N_SECTIONS)
+CURVATURES = slice(N_SECTIONS, N_DOF)
 
 
 def _hex(rgb) -> str:
@@ -80,7 +93,7 @@ class ArmApp:
         with gui.add_folder("Plots"):
             self.plots = {
                 name: gui.add_uplot(
-                    data=(empty,) * (7 if name in OVERLAID else 4),
+                    data=(empty,) * (1 + N_SECTIONS * (2 if name in OVERLAID else 1)),
                     series=({"label": "t [s]"},)  # pyright: ignore[reportArgumentType]  (viser's TypedDict)
                     + tuple({"label": lab, "stroke": col, "width": 2} for lab, col in zip(labels, colors))
                     + tuple(
@@ -93,10 +106,10 @@ class ArmApp:
                     aspect=1.8,
                 )
                 for name, title, labels in (
-                    ("lengths", "section lengths [m]", ("d1", "d2", "d3")),
-                    ("curvatures", "curvatures [1/m]", ("k1", "k2", "k3")),
-                    ("forces", "length inputs [N]", ("tau1", "tau2", "tau3")),
-                    ("moments", "curvature inputs [N m^2]", ("tau4", "tau5", "tau6")),
+                    ("lengths", "section lengths [m]", STATE_NAMES[LENGTHS]),
+                    ("curvatures", "curvatures [1/m]", STATE_NAMES[CURVATURES]),
+                    ("forces", "length inputs [N]", CHANNEL_NAMES[LENGTHS]),
+                    ("moments", "curvature inputs [N m^2]", CHANNEL_NAMES[CURVATURES]),
                 )
             }
             self.plots["tip_error"] = gui.add_uplot(
@@ -159,18 +172,10 @@ class ArmApp:
         if ghost is None:  # NaN: no line (uPlot skips points that are not numbers)
             ghost = np.full_like(q, np.nan)
         with self.server.atomic():
-            self.plots["lengths"].data = (t, q[:, 0], q[:, 1], q[:, 2], ghost[:, 0], ghost[:, 1], ghost[:, 2])
-            self.plots["curvatures"].data = (
-                t,
-                q[:, 3],
-                q[:, 4],
-                q[:, 5],
-                ghost[:, 3],
-                ghost[:, 4],
-                ghost[:, 5],
-            )
-            self.plots["forces"].data = (t, tau[:, 0], tau[:, 1], tau[:, 2])
-            self.plots["moments"].data = (t, tau[:, 3], tau[:, 4], tau[:, 5])
+            self.plots["lengths"].data = (t, *q[:, LENGTHS].T, *ghost[:, LENGTHS].T)
+            self.plots["curvatures"].data = (t, *q[:, CURVATURES].T, *ghost[:, CURVATURES].T)
+            self.plots["forces"].data = (t, *tau[:, LENGTHS].T)
+            self.plots["moments"].data = (t, *tau[:, CURVATURES].T)
             self.plots["tip_error"].data = (t[controlled], 1e3 * error[controlled])
             self.target.update_path(path)
 
