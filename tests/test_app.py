@@ -93,6 +93,7 @@ def _start(args: list[str], until: str = "arm live"):
     return proc, lines, (urls[0] if urls else None)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_ctrl_c_and_sigterm_stop_cleanly(sig):
     """`octarm-app` in a real process: Ctrl-C (SIGINT) or SIGTERM stops it with exit code 0, no traceback."""
@@ -120,6 +121,7 @@ def _markdown(client, needle: str) -> str:
     return next((t for t in texts if needle in t), "")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("paused", [False, True])
 def test_app_serves_at_once_and_starts_playing_unless_paused(paused):
     """The URL is printed before the kernels are ready; the arm then plays (or waits, with --paused),

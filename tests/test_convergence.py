@@ -138,6 +138,7 @@ def _wait_for_agreement(live_app, clients, labels, since: float):
         time.sleep(0.01)
 
 
+@pytest.mark.slow
 def test_racing_clients_converge_to_the_engine(live_app, clients, capsys, record_property):
     """5 clients edit the same 9 sliders at random for 5 s; 0.5 s later all show the engine's values."""
     labels = list(TRUTH)

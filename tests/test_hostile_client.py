@@ -395,6 +395,7 @@ def garbage_frames(slider_uuid: str) -> list[tuple[str, bytes | str]]:
 # --------------------------------------------------------------------------- the attack
 
 
+@pytest.mark.slow
 def test_hostile_client_cannot_break_the_app(app, capsys):
     """Hostile values, types, options, forged properties, garbage and a button storm; then all is well."""
     assert app.baseline, "the app shows no inputs"
@@ -581,6 +582,7 @@ def test_forged_target_poses_never_reach_the_controller(app):
         assert observer.wait_for(lambda: _control_line(observer) == "", 10.0)
 
 
+@pytest.mark.slow
 def test_client_that_never_sent_a_camera_cannot_push_values(app):
     """viser runs no callback for a client before its first camera message, but it does store and
     broadcast that client's values: they must not stick either."""

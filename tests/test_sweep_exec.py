@@ -113,6 +113,7 @@ def _wait_for_chunks(folder: Path, n: int, proc: subprocess.Popen, timeout: floa
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 def test_resume_after_sigterm_and_sigkill_equals_an_uninterrupted_run(tmp_path):
     spec_path = write(tmp_path, SLOW)
     spec = load_sweep(spec_path)
@@ -180,6 +181,7 @@ def _tasks(spec, size):
     return [(c, c * size, spec.values[c * size : (c + 1) * size]) for c in range(-(-spec.n_runs // size))]
 
 
+@pytest.mark.slow
 def test_a_chunk_whose_worker_process_died_runs_again(tmp_path):
     spec = load_sweep(write(tmp_path, SMALL))
     plan = Plan.build(spec.keys, spec.base, spec.base_raw, "adaptive", None)
@@ -211,6 +213,7 @@ def test_dask_in_process_cluster_equals_local(tmp_path):
     assert '"mode": "dask"' in (tmp_path / "out" / MANIFEST).read_text()
 
 
+@pytest.mark.slow
 def test_dask_worker_processes_and_a_worker_that_dies(tmp_path):
     """scheduler="local" starts a LocalCluster of real worker processes; a worker killed while it
     runs a chunk loses nothing: the chunk runs again, and no run appears twice."""
