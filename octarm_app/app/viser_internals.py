@@ -29,10 +29,10 @@ from typing import Any, Literal
 
 import viser
 from viser import _messages
+from viser.infra import ClientId
 
 log = logging.getLogger(__name__)
 
-ClientId = int  # viser's client ids (viser.infra.ClientId, a NewType of int)
 Kind = Literal["module attribute", "class attribute", "dataclass field", "instance attribute"]
 
 # Owners of instance attributes, and how `check_internals` finds an instance of each on a server.
