@@ -202,6 +202,13 @@ def _instances(server: viser.ViserServer | None, handle: Any) -> dict[str, Any]:
     return found
 
 
+def _is_as_relied_on(internal: Internal, instances: dict[str, Any]) -> bool:
+    if internal.kind == "dataclass field":  # its value is per instance: only its presence is checked
+        return internal.name in {f.name for f in dataclasses.fields(_resolve(internal.owner))}
+    owner = instances[internal.owner] if internal.kind == "instance attribute" else _resolve(internal.owner)
+    return bool(internal.shape(getattr(owner, internal.name)))
+
+
 def check_internals(server: viser.ViserServer | None = None, handle: Any = None) -> list[str]:
     """What is missing or changed among `INTERNALS`, one message each ([] if all is as relied on).
 
@@ -209,23 +216,13 @@ def check_internals(server: viser.ViserServer | None = None, handle: Any = None)
     checked; with it, also the attributes its GuiApi, SceneApi and message
     handler get in ``__init__``; with ``handle`` (a GUI input handle), its ``_impl``.
     """
-    problems = []
     instances = _instances(server, handle)
+    problems = []
     for internal in INTERNALS:
+        if internal.kind == "instance attribute" and internal.owner not in instances:
+            continue  # no instance to look at
         try:
-            if internal.kind == "instance attribute":
-                if internal.owner not in instances:
-                    continue
-                value = getattr(instances[internal.owner], internal.name)
-            elif internal.kind == "dataclass field":
-                owner = _resolve(internal.owner)
-                fields = {f.name for f in dataclasses.fields(owner)}
-                if internal.name not in fields:
-                    raise AttributeError(internal.name)
-                value = None
-            else:
-                value = getattr(_resolve(internal.owner), internal.name)
-            ok = value is None or internal.shape(value)
+            ok = _is_as_relied_on(internal, instances)
         except Exception:  # missing module, class or attribute, or an owner that is no dataclass
             ok = False
         if not ok:
