@@ -171,3 +171,32 @@ def test_set_state_below_min_length_is_refused_and_a_good_one_clears_a_stop():
     engine._apply(Step(0.1))
     t = engine.trajectory().t
     assert np.all(np.diff(t) > 0), "the recording's times still increase"
+
+
+def test_a_controller_with_its_own_torque_limits_hands_its_torques_to_the_sliders():
+    """A preset whose controller sets wider torque limits than its sliders: the sliders are drawn over
+    the limits, so switching to manual hands them the controller's torques unclipped, and a law chosen
+    in the app saturates at the same limits as the preset's own."""
+    import dataclasses
+
+    from octarm_app.sim.simulate import preset_inputs
+
+    circle = load_preset("control_tip_circle")
+    own = circle.tau_range
+    narrow = dataclasses.replace(
+        circle, tau_range=tuple(x / 10 for x in own), controller=circle.controller.replace(tau_limit=own)
+    )
+    assert narrow.torque_limits == own and circle.torque_limits == circle.tau_range
+    assert preset_inputs(narrow).tau_limit == own and preset_inputs(circle).tau_limit == circle.tau_range
+    engine = SimEngine(narrow)
+    for spec, limit in zip(engine.snapshot().tau_inputs, own):
+        assert spec.min <= -limit and spec.max >= limit
+    engine._apply(Step(0.3))  # the approach to the circle: beyond a tenth of the limits
+    held = engine.snapshot()
+    assert np.any(np.abs(held.tau) > np.array(narrow.tau_range))
+    engine._apply(SetControlMode("manual"))
+    np.testing.assert_array_equal(engine.snapshot().tau_sliders, held.tau)
+    engine._apply(SetControlMode("joint_pd"))  # a law made in the app, without limits of its own
+    engine._apply(SetTarget(0.6, 0.3))
+    engine._apply(Step(0.1))
+    assert np.any(np.abs(engine.snapshot().tau) > np.array(narrow.tau_range))

@@ -365,7 +365,7 @@ class SimEngine:
         self._pvec = preset.params.to_vector()
         self._input_source = input_source_for(preset)
         self._tau_sliders = preset.schedule(0.0)
-        self._tau_inputs = tau_inputs(preset.tau_range, self._tau_sliders)
+        self._tau_inputs = tau_inputs(preset.torque_limits, self._tau_sliders)
         self._preset_seq += 1
         self._control = LiveControl(self._control_vector)
         self._reset_state()
@@ -387,8 +387,8 @@ class SimEngine:
         self._update_diagnostics(force=True)
 
     def _control_vector(self, controller: Controller) -> np.ndarray:
-        """The kernel's vector: posture the preset's initial pose, torque limits its slider ranges."""
-        return control_vector(controller, self._params, self._preset.q0, self._preset.tau_range)
+        """The kernel's vector: posture the preset's initial pose, torque limits the preset's."""
+        return control_vector(controller, self._params, self._preset.q0, self._preset.torque_limits)
 
     def _params_at(self, t: float) -> ArmParams:
         """The parameters in effect at simulated time t (from the change log)."""

@@ -465,11 +465,11 @@ def simulate_preset(
 
 
 def preset_inputs(preset: Preset) -> Schedule | Controller:
-    """What drives a preset's run: its controller (torque limits: the slider ranges unless it sets
-    its own), else its schedule."""
+    """What drives a preset's run: its controller, saturating at `Preset.torque_limits`, else its
+    schedule."""
     controller = preset.controller
     if controller is None:
         return preset.schedule
     if controller.tau_limit is None:
-        controller = controller.replace(tau_limit=preset.tau_range)
+        controller = controller.replace(tau_limit=preset.torque_limits)
     return controller
