@@ -73,6 +73,7 @@ from .commands import (
 from .control import LiveControl
 from .inputs import CONTROL_OMEGA, CONTROL_ZETA, NumberInput, describe, tau_inputs
 from .pacing import Pacer
+from .param_log import ParamLog
 from .recorder import CONTROL, ROW_WIDTH, Recorder
 
 __all__ = [
@@ -99,7 +100,7 @@ RECORD_EVERY = 5  # physics samples per recorded sample (200 Hz recording)
 RECORDER_CAPACITY = 360_000  # samples: 30 min at 200 Hz, 101 MB (35 columns: the sample and the controller)
 DIAGNOSTICS_SECONDS = 0.2  # [s] wall-clock period of det M, skew residual, energies
 RTF_WINDOW_SECONDS = 1.0  # [s] wall-clock window of the achieved real-time factor
-MAX_EVENTS = 1000  # parameter / input-source changes kept for the CSV sidecar (newest)
+MAX_EVENTS = 1000  # events (parameter, input-source, mode changes) kept for the CSV sidecar (newest)
 MAX_PENDING_COMMANDS = 10_000  # posted but not yet applied; more is refused (a flood from a client)
 EXPORT_CHUNK_ROWS = 2_000  # rows per chunk of `export`: ~20 ms of formatting holding the GIL
 
@@ -377,7 +378,7 @@ class SimEngine:
         self._partial_t: float | None = None  # [s] time of a state between two samples, if any
         self._failure = None
         self._events: deque[dict] = deque(maxlen=MAX_EVENTS)
-        self._param_log: deque[tuple[float, ArmParams]] = deque([(0.0, self._params)], maxlen=MAX_EVENTS)
+        self._param_log = ParamLog(self._params)
         self._recorder.clear()
         self._pacer.clear()
         self._step_size = np.array([PHYSICS_DT])
@@ -392,11 +393,7 @@ class SimEngine:
 
     def _params_at(self, t: float) -> ArmParams:
         """The parameters in effect at simulated time t (from the change log)."""
-        chosen = self._param_log[0][1]
-        for t_change, params in self._param_log:
-            if t_change <= t:
-                chosen = params
-        return chosen
+        return self._param_log.at(t)
 
     def _current_tau(self) -> np.ndarray:
         if self._control.controller is not None:
@@ -445,7 +442,7 @@ class SimEngine:
                 self._params = params
                 self._pvec = params.to_vector()
                 self._control.arm_changed()
-                self._param_log.append((self._step * PHYSICS_DT, params))
+                self._param_log.change(self._step * PHYSICS_DT, params)
                 self._event("params", changes=_plain(changes))
                 self._update_diagnostics(force=True)
             case SetSpeed(factor=factor):
@@ -648,6 +645,8 @@ class SimEngine:
         )
         rows[:, SAMPLE_OUTPUTS] = outputs
         self._recorder.append(rows)
+        if self._recorder.dropped:  # the oldest rows are gone: so are the parameters only they needed
+            self._param_log.trim(self._recorder.row_at(self._recorder.bounds()[0])[SAMPLE_T])
 
     def _fail(self, message: str) -> None:
         log.warning("simulation paused: %s", message)
