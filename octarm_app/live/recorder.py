@@ -13,6 +13,7 @@ import numpy as np
 
 from ..core.params import ArmParams
 from ..core.trajectory import Trajectory
+from ..kernels import arm
 from ..kernels.layout import (
     N_CONTROL_COLUMNS,
     N_SAMPLE_COLUMNS,
@@ -25,6 +26,26 @@ from ..kernels.layout import (
 
 ROW_WIDTH = N_SAMPLE_COLUMNS + N_CONTROL_COLUMNS
 CONTROL = slice(N_SAMPLE_COLUMNS, ROW_WIDTH)
+
+
+def sample_rows(
+    t: np.ndarray, y: np.ndarray, tau: np.ndarray, control: np.ndarray | None, pvec: np.ndarray
+) -> np.ndarray:
+    """Rows (k, `ROW_WIDTH`) of k samples: times t [s], states y (k, 12), inputs tau (k, 6), the
+    controller's rows (None: NaN, the sliders or the schedule drove), and the outputs of the arm
+    ``pvec`` (`kernels.arm.trajectory_outputs_kernel`)."""
+    rows = np.empty((t.shape[0], ROW_WIDTH))
+    rows[:, CONTROL] = np.nan if control is None else control
+    rows[:, SAMPLE_T] = t
+    rows[:, SAMPLE_Q] = y[:, :6]
+    rows[:, SAMPLE_QD] = y[:, 6:]
+    rows[:, SAMPLE_TAU] = tau
+    outputs = np.empty((t.shape[0], 5))
+    arm.trajectory_outputs_kernel(
+        np.ascontiguousarray(y[:, :6]), np.ascontiguousarray(y[:, 6:]), pvec, outputs
+    )
+    rows[:, SAMPLE_OUTPUTS] = outputs
+    return rows
 
 
 class Recorder:

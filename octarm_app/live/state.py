@@ -1,0 +1,126 @@
+"""The live simulation's state: `LiveState`, what the engine thread changes and the viewers copy.
+
+Like MuJoCo's ``mjData`` in its passive viewer, one object holds everything
+the simulation is: the preset, the arm's parameters and state, the inputs,
+the controller, the recording and the logs the sidecar needs. Only the
+engine thread writes it, under the engine's lock; the integration kernel
+reads it without the lock (no other thread writes it) and updates in place
+only what no viewer reads (the carried step size, the controller's
+reference). Viewers copy from it under the lock (`octarm_app.live.snapshot`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from ..core.checks import Diagnostics
+from ..core.control import Controller, control_vector
+from ..core.params import ArmParams
+from ..core.preset import Preset
+from ..kernels.layout import SAMPLE_T
+from .control import LiveControl
+from .inputs import tau_inputs
+from .param_log import ParamLog
+from .recorder import Recorder, sample_rows
+
+PHYSICS_DT = 1e-3  # [s] physics grid: the integrator's dense output is sampled every PHYSICS_DT
+MAX_EVENTS = 1000  # events (parameter, input-source, mode changes) kept for the CSV sidecar (newest)
+
+
+def input_source_for(preset: Preset) -> str:
+    """Sliders for a preset whose inputs never change in time, its schedule otherwise."""
+    constant = all(
+        seg.kind in ("constant", "step") and seg.start == 0.0 and math.isinf(seg.end)
+        for segments in preset.schedule.channels
+        for seg in segments
+    )
+    return "sliders" if constant else "schedule"
+
+
+class LiveState:
+    """One live simulation's state, at ``preset``'s initial state to begin with."""
+
+    def __init__(self, preset: Preset, recorder: Recorder) -> None:
+        self.recorder = recorder
+        self.running = False
+        self.speed = 1.0  # paced speed factor (math.inf: unpaced)
+        self.failure: str | None = None  # why the simulation paused itself, if it did
+        self.failure_seq = 0  # increments on every failure
+        self.notice: str | None = None  # a refused command, shown to the users without pausing
+        self.notice_seq = 0
+        self.notice_command = 0  # sequence number of the command the notice is about
+        self.diagnostics: Diagnostics | None = None
+        self.preset_seq = 0  # increments on every preset loaded
+        self.load(preset)
+
+    @property
+    def t(self) -> float:
+        """[s] simulated time since the last reset."""
+        return self.step * PHYSICS_DT if self.partial_t is None else self.partial_t
+
+    def load(self, preset: Preset) -> None:
+        """Take ``preset``'s arm, inputs and controller, and reset to its initial state."""
+        self.preset = preset
+        self.params: ArmParams = preset.params  # in force now
+        self.pvec = preset.params.to_vector()  # the same, as the kernels read them
+        self.input_source = input_source_for(preset)
+        self.tau_sliders = preset.schedule(0.0)  # [N x3, N m^2 x3] the torque sliders' values
+        self.tau_inputs = tau_inputs(preset.torque_limits, self.tau_sliders)  # the sliders' ranges
+        self.preset_seq += 1
+        self.control = LiveControl(self.control_vector)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the preset's initial state with the parameters now in force; a new recording."""
+        preset = self.preset
+        self.y = np.concatenate([preset.q0, preset.qd0]).astype(float)
+        self.control.reset(preset.controller, self.tau_sliders)
+        self.step = 0  # physics samples since the reset
+        self.partial_t: float | None = None  # [s] time of a state between two samples, if any
+        self.failure = None
+        self.events: deque[dict] = deque(maxlen=MAX_EVENTS)
+        self.param_log = ParamLog(self.params)
+        self.recorder.clear()
+        self.step_size = np.array([PHYSICS_DT])  # [s] the integrator's, carried from tick to tick
+        self.steps_accepted = 0
+        self.steps_rejected = 0
+        self.record(np.array([0.0]), self.y[None, :], self.current_tau()[None, :], None)
+
+    def control_vector(self, controller: Controller) -> np.ndarray:
+        """The kernel's vector: posture the preset's initial pose, torque limits the preset's."""
+        return control_vector(controller, self.params, self.preset.q0, self.preset.torque_limits)
+
+    def current_tau(self) -> np.ndarray:
+        """[N x3, N m^2 x3] the inputs acting now."""
+        if self.control.controller is not None:
+            return self.control.last_tau.copy()
+        if self.input_source == "schedule":
+            return self.preset.schedule(self.step * PHYSICS_DT)
+        return self.tau_sliders.copy()
+
+    def tau_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The torque sliders' lower and upper ends [N x3, N m^2 x3]."""
+        return (
+            np.array([spec.min for spec in self.tau_inputs]),
+            np.array([spec.max for spec in self.tau_inputs]),
+        )
+
+    def event(self, what: str, **details) -> None:
+        """Note a change for the sidecar, at the simulated time of the last sample."""
+        self.events.append({"t": self.step * PHYSICS_DT, "event": what, **details})
+
+    def fail(self, message: str) -> None:
+        """Pause with ``message`` until a reset."""
+        self.running = False
+        self.failure = message
+        self.failure_seq += 1
+
+    def record(self, t: np.ndarray, y: np.ndarray, tau: np.ndarray, control: np.ndarray | None) -> None:
+        """Record samples (`recorder.sample_rows`); forget the parameters only overwritten rows needed."""
+        recorder = self.recorder
+        recorder.append(sample_rows(t, y, tau, control, self.pvec))
+        if recorder.dropped:
+            self.param_log.trim(recorder.row_at(recorder.bounds()[0])[SAMPLE_T])
