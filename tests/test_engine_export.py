@@ -69,20 +69,37 @@ def test_parameters_of_rows_before_any_change_are_the_presets(preset):
 
 
 def test_param_log_keeps_what_the_kept_rows_need_and_no_more(preset):
-    """Trimming to the oldest kept row keeps the entry in force there; changes at one time coalesce."""
+    """Trimming to the oldest kept row keeps the entry in force there; a change no row saw alone (the
+    next came before the next row) is replaced, so the log holds at most one entry per row plus one."""
     from octarm_app.live.param_log import ParamLog
 
+    dt, every = 0.5, 2  # rows at t = 0, 1, 2, ...
     base = preset.params
-    p1, p2, p3 = (base.replace(mass=m) for m in (1.0, 2.0, 3.0))
-    log = ParamLog(base)
-    log.change(0.5, p1)
-    log.change(1.0, p2)
-    log.change(1.0, p3)  # a drag while paused: only the last was ever in force
+    p1, p2, p3, p4 = (base.replace(mass=m) for m in (1.0, 2.0, 3.0, 4.0))
+    log = ParamLog(base, dt, every)
+    log.change(1, p1)  # t = 0.5: the row at t = 1 sees it
+    log.change(3, p2)  # t = 1.5: the row at t = 2 would see it, but p3 comes first
+    log.change(4, p3)  # t = 2.0: a change at a row's time counts for that row
     assert len(log) == 3
-    assert (log.at(0.2), log.at(0.5), log.at(0.9), log.at(1.0)) == (base, p1, p1, p3)
-    log.trim(0.7)
-    assert len(log) == 2 and log.at(0.7) == p1 and log.at(2.0) == p3
+    assert (log.at(0.0), log.at(1.0), log.at(2.0)) == (base, p1, p3)
+    log.change(4, p4)  # paused: only the last change at one time was ever in force
+    assert len(log) == 3 and log.at(2.0) == p4
     log.trim(1.0)
-    assert len(log) == 1 and log.at(1.0) == p3
-    log.clear(p2)
-    assert len(log) == 1 and log.at(0.0) == p2
+    assert len(log) == 2 and log.at(1.0) == p1 and log.at(3.0) == p4
+    log.trim(2.0)
+    assert len(log) == 1 and log.at(2.0) == p4
+
+
+def test_the_parameter_log_of_a_long_drag_is_bounded_by_the_rows_kept(preset):
+    """A thousand changes between two rows keep one entry; with a small ring, the log is no longer
+    than the rows kept plus one."""
+    e = eng.SimEngine(preset, recorder_capacity=50)
+    for i in range(1000):
+        e._apply(eng.UpdateParams({"mass": preset.params.mass + 0.001 * (i + 1)}))
+    e._apply(eng.Step(eng.PHYSICS_DT))
+    for i in range(300):
+        e._apply(eng.UpdateParams({"mass": preset.params.mass - 0.001 * (i + 1)}))
+        e._apply(eng.Step(eng.PHYSICS_DT))
+    kept = e.snapshot().recorded
+    assert kept == 50
+    assert len(e._state.param_log) <= kept + 1

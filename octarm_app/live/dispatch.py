@@ -132,7 +132,7 @@ class Dispatcher:
         s.params = params
         s.pvec = params.to_vector()
         s.control.arm_changed()
-        s.param_log.change(s.step * PHYSICS_DT, params)
+        s.param_log.change(s.step, params)
         s.event("params", changes=_plain(changes))
         self._diagnostics.update(s, self._lock, force=True)
 

@@ -74,8 +74,8 @@ from .export import EXPORT_CHUNK_ROWS, Export, export_rows, recorded_trajectory
 from .pacing import Pacer
 from .recorder import Recorder
 from .snapshot import Snapshot, snapshot_of
-from .state import MAX_EVENTS, PHYSICS_DT, LiveState, input_source_for
-from .stepper import LIVE_ATOL, LIVE_RTOL, MAX_STEPS_PER_TICK, RECORD_EVERY, Stepper
+from .state import MAX_EVENTS, PHYSICS_DT, RECORD_EVERY, LiveState, input_source_for
+from .stepper import LIVE_ATOL, LIVE_RTOL, MAX_STEPS_PER_TICK, Stepper
 from .warmup import warm_up, warm_up_controllers
 
 __all__ = [

@@ -18,8 +18,8 @@ from ..core.trajectory import Trajectory
 from ..io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS
 from ..kernels.layout import SAMPLE_T
 from .inputs import describe
-from .state import PHYSICS_DT, LiveState
-from .stepper import LIVE_ATOL, LIVE_RTOL, RECORD_EVERY
+from .state import PHYSICS_DT, RECORD_EVERY, LiveState
+from .stepper import LIVE_ATOL, LIVE_RTOL
 
 EXPORT_CHUNK_ROWS = 2_000  # rows per chunk of `export_rows`: ~20 ms of formatting holding the GIL
 

@@ -4,9 +4,10 @@ A slider drag posts one parameter change per event, thousands in a long
 drag, so the log is not bounded by a count (that would drop the entries the
 oldest rows still need and attribute later parameters to them). It is
 trimmed against the recording instead: `trim` keeps the entry in force at
-the oldest row the recorder still holds, and every later one. Changes at
-the same simulated time (a drag while paused) replace each other, since
-only the last of them was ever in force at a row.
+the oldest row the recorder still holds, and every later one. A change that
+no recorded row saw alone (the next one came before the next row, as in a
+drag while paused) is replaced by the next, so the log holds at most one
+entry per recorded row (about 1 kB each) plus one.
 """
 
 from __future__ import annotations
@@ -17,29 +18,32 @@ from ..core.params import ArmParams
 
 
 class ParamLog:
-    """(simulated time [s], parameters from then on) pairs, oldest first; never empty."""
+    """(simulated time [s], physics sample, parameters from then on), oldest first; never empty.
 
-    def __init__(self, params: ArmParams) -> None:
-        self._entries: deque[tuple[float, ArmParams]] = deque([(0.0, params)])
+    Rows are recorded at the physics samples that are multiples of
+    ``record_every``, sample s at simulated time s * dt [s].
+    """
+
+    def __init__(self, params: ArmParams, dt: float, record_every: int) -> None:
+        self._dt = dt
+        self._record_every = record_every
+        self._entries: deque[tuple[float, int, ArmParams]] = deque([(0.0, 0, params)])
 
     def __len__(self) -> int:
         return len(self._entries)
 
-    def clear(self, params: ArmParams) -> None:
-        """Start afresh with ``params`` in force from t = 0 (a reset)."""
-        self._entries.clear()
-        self._entries.append((0.0, params))
-
-    def change(self, t: float, params: ArmParams) -> None:
-        """``params`` are in force from simulated time t [s] on (t never decreases between resets)."""
-        if self._entries[-1][0] == t:
+    def change(self, sample: int, params: ArmParams) -> None:
+        """``params`` are in force from physics sample ``sample`` on (never earlier than the last change)."""
+        last = self._entries[-1][1]
+        next_row = -(-last // self._record_every) * self._record_every  # first row at or after it
+        if next_row >= sample:  # no row was recorded under the last change alone
             self._entries.pop()
-        self._entries.append((t, params))
+        self._entries.append((sample * self._dt, sample, params))
 
     def at(self, t: float) -> ArmParams:
         """The parameters in force at simulated time t [s]: the last change at or before it."""
-        chosen = self._entries[0][1]
-        for t_change, params in self._entries:
+        chosen = self._entries[0][2]
+        for t_change, _, params in self._entries:
             if t_change > t:
                 break
             chosen = params

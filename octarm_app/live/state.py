@@ -27,6 +27,7 @@ from .param_log import ParamLog
 from .recorder import Recorder, sample_rows
 
 PHYSICS_DT = 1e-3  # [s] physics grid: the integrator's dense output is sampled every PHYSICS_DT
+RECORD_EVERY = 5  # physics samples per recorded sample (200 Hz recording)
 MAX_EVENTS = 1000  # events (parameter, input-source, mode changes) kept for the CSV sidecar (newest)
 
 
@@ -82,7 +83,7 @@ class LiveState:
         self.partial_t: float | None = None  # [s] time of a state between two samples, if any
         self.failure = None
         self.events: deque[dict] = deque(maxlen=MAX_EVENTS)
-        self.param_log = ParamLog(self.params)
+        self.param_log = ParamLog(self.params, PHYSICS_DT, RECORD_EVERY)
         self.recorder.clear()
         self.step_size = np.array([PHYSICS_DT])  # [s] the integrator's, carried from tick to tick
         self.steps_accepted = 0

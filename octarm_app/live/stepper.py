@@ -24,12 +24,11 @@ from ..kernels import control as kc
 from ..kernels import integrators as ki
 from ..kernels import layout
 from .pacing import Pacer
-from .state import PHYSICS_DT, LiveState
+from .state import PHYSICS_DT, RECORD_EVERY, LiveState
 
 LIVE_RTOL = 1e-7  # relative tolerance of the live integrator
 LIVE_ATOL = 1e-9  # absolute tolerance [m, 1/m, m/s, 1/(m s)]
 MAX_STEPS_PER_TICK = 1000  # physics samples per tick at most (1 s of simulated time)
-RECORD_EVERY = 5  # physics samples per recorded sample (200 Hz recording)
 
 
 def tick_step_budget(samples: int) -> int:
