@@ -60,12 +60,14 @@ def test_sidecar_states_the_parameters_in_force_at_the_first_kept_row(preset, ca
     assert traj.t[0] == e.recent(1e9)[0, SAMPLE_T]
 
 
-def test_parameters_of_rows_before_any_change_are_the_presets(preset):
+def test_changes_at_a_rows_time_count_for_that_row(preset):
+    """While paused every change falls at the time of the reset's row: the last one is that row's."""
     e = eng.SimEngine(preset)
-    for _ in range(eng.MAX_EVENTS + 5):
-        e._apply(eng.UpdateParams({"radius": 0.02}))  # paused: every change at t = 0
+    radii = [0.02 + 1e-5 * i for i in range(eng.MAX_EVENTS + 5)]
+    for radius in radii:
+        e._apply(eng.UpdateParams({"radius": radius}))  # paused: every change at t = 0
     export, _ = e.export()
-    assert export.params == preset.params.replace(radius=0.02)  # a change at a row's time counts for it
+    assert export.params == preset.params.replace(radius=radii[-1])
 
 
 def test_param_log_keeps_what_the_kept_rows_need_and_no_more(preset):
