@@ -9,7 +9,8 @@ one bandwidth ``omega`` [rad/s] and damping ratio ``zeta`` work for every arm.
 
 Targets: a tip point ``target = (x, z)`` [m], a tip ``path`` (a `Circle`), or
 (joint-space laws only) a set point ``q_target``. Torques are clipped to
-``tau_limit`` (the app and presets use the preset's slider ranges).
+``tau_limit`` (the app and presets use `Preset.torque_limits`: the sliders' ranges unless the
+controller sets its own).
 """
 
 from __future__ import annotations
