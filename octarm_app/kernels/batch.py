@@ -9,9 +9,9 @@ A run is the same computation as `octarm_app.sim.simulate` makes with the same
 arguments, to the bit:
 
 - "rk4" calls `integrators.rk4_integrate` over the whole grid, as `simulate` does;
-- "adaptive" runs `dp54_summary`, the stepping of `integrators.dp54_advance`
-  (same stages, error norm, step control and breakpoints, same expressions)
-  whose dense output evaluates only what a summary needs: the three section
+- "adaptive" runs `dp54_summary`: the steps of `integrators.dp54_step`, the one
+  step-size controller that `simulate` uses too, sampled by a dense output
+  that evaluates only what a summary needs: the three section
   lengths at every output time (for their minimum), the whole state at the
   last sample of each step and at the samples a trajectory keeps. Evaluating
   all twelve entries and the inputs at all 5001 samples of a 5 s run would
@@ -28,20 +28,22 @@ from numba import prange
 from ._jit import kernel, parallel_kernel
 from .arm import energy_kernel, tip_pose_kernel
 from .integrators import (
-    MAX_FACTOR,
-    MIN_FACTOR,
-    SAFETY,
-    dp54_attempt,
-    dp54_dense,
+    CLOCK_STEP_TAKEN,
+    CLOCK_T,
+    CLOCK_T_PREV,
+    COUNT_ACCEPTED,
+    COUNT_REJECTED,
+    COUNT_RHS,
+    dp54_begin,
     dp54_interpolate,
+    dp54_step,
+    dp54_walk,
     first_step,
     min_step,
     rk4_integrate,
-    state_rate,
-    state_status,
     tau_at,
 )
-from .layout import N_DOF, N_STATE, STATUS_NOT_SPD, STATUS_OK, STATUS_STEP_BUDGET, STATUS_STEP_COLLAPSE
+from .layout import N_DOF, N_STATE, STATUS_OK
 
 METHOD_RK4, METHOD_ADAPTIVE = 0, 1  # the ``method`` argument of the batch kernels
 
@@ -66,83 +68,40 @@ def dp54_summary(
 ):
     """`integrators.dp54_integrate` over t_out, keeping a summary instead of every sample.
 
-    row (N_ROW) receives the written count, status, minimum section length
-    and its sample, the last valid sample and the step counts. With stride > 0,
-    traj_y (m, 12) and traj_tau (m, 6) receive samples 0, stride, 2 stride, ...
+    The steps are `integrators.dp54_step`'s, as in `dp54_integrate`; only the
+    sampling of each accepted step differs. row (N_ROW) receives the written
+    count, status, minimum section length and its sample, the last valid
+    sample and the step counts. With stride > 0, traj_y (m, 12) and traj_tau
+    (m, 6) receive samples 0, stride, 2 stride, ...
     Returns (samples written, status), as `dp54_integrate` does.
     """
-    M = np.empty((N_DOF, N_DOF))
-    h = np.empty(N_DOF)
-    G = np.empty(N_DOF)
-    rhs = np.empty(N_DOF)
-    tau = np.empty(N_DOF)
-    k = np.empty((7, N_STATE))
-    dense = np.empty((4, N_STATE))
-    y = y0.copy()
-    ytmp = np.empty(N_STATE)
+    walk = dp54_walk()
+    clock, counts, y_prev, dense = walk[0], walk[1], walk[3], walk[6]
     n_out = t_out.shape[0]
     t_final = t_out[n_out - 1]
-    n_acc = 0
-    n_rej = 0
-    n_f = 0
-    t = t_out[0]
-    min_len = min(y[0], y[1], y[2])
+    min_len = min(y0[0], y0[1], y0[2])
     i_min = 0
     for j in range(N_STATE):
-        row[ROW_Y + j] = y[j]
+        row[ROW_Y + j] = y0[j]
     if stride > 0:
         for j in range(N_STATE):
-            traj_y[0, j] = y[j]
-        tau_at(t, table, traj_tau[0])
-    i_out = 1
+            traj_y[0, j] = y0[j]
+        tau_at(t_out[0], table, traj_tau[0])
     row[ROW_MIN_LENGTH] = min_len
     row[ROW_MIN_INDEX] = 0
     row[ROW_STEPS] = row[ROW_REJECTED] = row[ROW_RHS] = 0.0
-    status = state_status(y, pvec)
+    status = dp54_begin(t_out[0], y0, breaks, pvec, table, h_init, walk)
     if status != STATUS_OK:
         return 1, status
-    if not state_rate(t, y, pvec, table, False, tau, k[0], M, h, G, rhs):
-        return 1, STATUS_NOT_SPD
-    n_f += 1
-    step = h_init
-    i_break = 0
-    while i_break < breaks.shape[0] and breaks[i_break] <= t:
-        i_break += 1
-    budget_spent = False
-    while i_out < n_out:
-        if n_acc + n_rej >= max_steps:
-            budget_spent = True
-            break
-        t_stop = t_final
-        if i_break < breaks.shape[0] and breaks[i_break] < t_stop:
-            t_stop = breaks[i_break]
-        hit = False
-        step_now = step
-        if t + step_now >= t_stop - 1e-12 * max(1.0, abs(t_stop)):
-            step_now = t_stop - t
-            hit = True
-        err = dp54_attempt(t, step_now, y, k, ytmp, pvec, table, rtol, atol, tau, M, h, G, rhs)
-        n_f += 6
-        if err > 1.0:
-            n_rej += 1
-            step = step_now * max(MIN_FACTOR, SAFETY * err**-0.2)
-            if step < h_min:
-                break
-            continue
-        n_acc += 1
-        status = state_status(ytmp, pvec)
-        if status != STATUS_OK:
-            row[ROW_STEPS], row[ROW_REJECTED], row[ROW_RHS] = n_acc, n_rej, n_f
-            return i_out, status
-        t_new = t_stop if hit else t + step_now
-        dp54_dense(y, ytmp, k, step_now, dense)
+    i_out = 1
+    while True:
         first = i_out
-        while i_out < n_out and t_out[i_out] <= t_new:
-            theta = (t_out[i_out] - t) / step_now
+        while i_out < n_out and t_out[i_out] <= clock[CLOCK_T]:  # inside the last accepted step
+            theta = (t_out[i_out] - clock[CLOCK_T_PREV]) / clock[CLOCK_STEP_TAKEN]
             shortest = min(
-                dp54_interpolate(y, dense, theta, 0),
-                dp54_interpolate(y, dense, theta, 1),
-                dp54_interpolate(y, dense, theta, 2),
+                dp54_interpolate(y_prev, dense, theta, 0),
+                dp54_interpolate(y_prev, dense, theta, 1),
+                dp54_interpolate(y_prev, dense, theta, 2),
             )
             if shortest < min_len:
                 min_len = shortest
@@ -150,30 +109,24 @@ def dp54_summary(
             if stride > 0 and i_out % stride == 0:
                 m = i_out // stride
                 for j in range(N_STATE):
-                    traj_y[m, j] = dp54_interpolate(y, dense, theta, j)
+                    traj_y[m, j] = dp54_interpolate(y_prev, dense, theta, j)
                 tau_at(t_out[i_out], table, traj_tau[m])
             i_out += 1
         if i_out > first:  # the last sample of this step, whole
-            theta = (t_out[i_out - 1] - t) / step_now
+            theta = (t_out[i_out - 1] - clock[CLOCK_T_PREV]) / clock[CLOCK_STEP_TAKEN]
             for j in range(N_STATE):
-                row[ROW_Y + j] = dp54_interpolate(y, dense, theta, j)
+                row[ROW_Y + j] = dp54_interpolate(y_prev, dense, theta, j)
             row[ROW_MIN_LENGTH] = min_len
             row[ROW_MIN_INDEX] = i_min
-        t = t_new
-        for j in range(N_STATE):
-            y[j] = ytmp[j]
-            k[0, j] = k[6, j]
-        if i_break < breaks.shape[0] and t >= breaks[i_break]:
-            while i_break < breaks.shape[0] and breaks[i_break] <= t:
-                i_break += 1
-            state_rate(t, y, pvec, table, False, tau, k[0], M, h, G, rhs)
-            n_f += 1
-        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**-0.2)
-        step = max(step, step_now * factor) if hit else step_now * factor
-    row[ROW_STEPS], row[ROW_REJECTED], row[ROW_RHS] = n_acc, n_rej, n_f
-    if i_out < n_out:
-        return i_out, STATUS_STEP_BUDGET if budget_spent else STATUS_STEP_COLLAPSE
-    return n_out, STATUS_OK
+        if i_out >= n_out:
+            break
+        status = dp54_step(t_final, breaks, pvec, table, rtol, atol, h_min, max_steps, walk)
+        if status != STATUS_OK:
+            break
+    row[ROW_STEPS] = counts[COUNT_ACCEPTED]
+    row[ROW_REJECTED] = counts[COUNT_REJECTED]
+    row[ROW_RHS] = counts[COUNT_RHS]
+    return i_out, status
 
 
 @kernel

@@ -82,12 +82,15 @@ def state_status(y, pvec):
 
 
 @kernel
-def state_rate(t, y, pvec, table, left, tau, ydot, M, h, G, rhs):
-    """y' = [q', q''] at time t (inputs from the left if ``left``); False if M is not positive definite."""
+def state_rate(t, y, pvec, table, left, tau, ydot, M, bias, G, rhs):
+    """y' = [q', q''] at time t (inputs from the left if ``left``); False if M is not positive definite.
+
+    tau (6), M (6, 6), bias (6: the bias forces h(q, q')), G (6) and rhs (6): scratch.
+    """
     tau_at(t, table, tau, left)
     for j in range(N_DOF):
         ydot[j] = y[N_DOF + j]
-    return forward_dynamics_into(y[:N_DOF], y[N_DOF:], tau, pvec, ydot[N_DOF:], M, h, G, rhs)
+    return forward_dynamics_into(y[:N_DOF], y[N_DOF:], tau, pvec, ydot[N_DOF:], M, bias, G, rhs)
 
 
 @kernel
@@ -99,7 +102,7 @@ def rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau):
     first state that fails `state_status`, which is not written.
     """
     M = np.empty((N_DOF, N_DOF))
-    h = np.empty(N_DOF)
+    bias = np.empty(N_DOF)
     G = np.empty(N_DOF)
     rhs = np.empty(N_DOF)
     tau = np.empty(N_DOF)
@@ -118,16 +121,16 @@ def rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau):
     for n in range(n_steps):
         t = t_grid[n]
         dt = t_grid[n + 1] - t
-        ok = state_rate(t, y, pvec, table, False, tau, k1, M, h, G, rhs)
+        ok = state_rate(t, y, pvec, table, False, tau, k1, M, bias, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k1[j]
-        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, False, tau, k2, M, h, G, rhs)
+        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, False, tau, k2, M, bias, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k2[j]
-        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, False, tau, k3, M, h, G, rhs)
+        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, False, tau, k3, M, bias, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + dt * k3[j]
-        ok &= state_rate(t_grid[n + 1], ytmp, pvec, table, True, tau, k4, M, h, G, rhs)
+        ok &= state_rate(t_grid[n + 1], ytmp, pvec, table, True, tau, k4, M, bias, G, rhs)
         if not ok:
             return n + 1, STATUS_NOT_SPD
         for j in range(N_STATE):
@@ -189,13 +192,13 @@ MAX_FACTOR = 5.0
 
 
 @kernel
-def dp54_attempt(t, step, y, k, ytmp, pvec, table, rtol, atol, tau, M, h, G, rhs):
+def dp54_attempt(t, step, y, k, ytmp, pvec, table, rtol, atol, tau, M, bias, G, rhs):
     """One Dormand-Prince 5(4) step of size ``step`` from (t, y), k[0] = y'(t) given; its error norm.
 
     Fills k[1..6] and ytmp (the 5th-order solution, whose rate k[6] is the next
     step's k[0]: FSAL). The norm is the RMS of err / (atol + rtol |y|); 1e10
     (reject, shrink, retry) if a stage's M was not positive definite or the norm
-    is not finite. M, h, G, rhs, tau: scratch (`state_rate`).
+    is not finite. M, bias, G, rhs, tau: scratch (`state_rate`).
     """
     ok = True
     for s in range(1, 7):
@@ -205,7 +208,7 @@ def dp54_attempt(t, step, y, k, ytmp, pvec, table, rtol, atol, tau, M, h, G, rhs
                 acc += step * _A[s, r] * k[r, j]
             ytmp[j] = acc
         # Stages at the step's end (c = 1) see the input from the left.
-        ok &= state_rate(t + _C[s] * step, ytmp, pvec, table, _C[s] == 1.0, tau, k[s], M, h, G, rhs)
+        ok &= state_rate(t + _C[s] * step, ytmp, pvec, table, _C[s] == 1.0, tau, k[s], M, bias, G, rhs)
     err = 0.0
     for j in range(N_STATE):
         e = 0.0
@@ -241,6 +244,165 @@ def dp54_interpolate(y, dense, theta, j):
     return y[j] + theta * (dense[0, j] + th1 * (dense[1, j] + theta * (dense[2, j] + th1 * dense[3, j])))
 
 
+# The adaptive integrator's state between steps, a tuple of arrays (`dp54_walk`), so that a run
+# can be advanced sample range by sample range (progress chunks) exactly as it runs in one piece.
+# clock (4,) float64 [s]:
+CLOCK_T_PREV = 0  # start of the last accepted step
+CLOCK_T = 1  # time of the current state (end of the last accepted step)
+CLOCK_STEP_TAKEN = 2  # length of the last accepted step (the dense output's scale)
+CLOCK_STEP_NEXT = 3  # the step the controller proposes next
+# counts (4,) int64:
+COUNT_ACCEPTED = 0
+COUNT_REJECTED = 1
+COUNT_RHS = 2  # right-hand-side evaluations
+COUNT_BREAK = 3  # index of the first break after the current time
+
+
+@kernel
+def dp54_walk():
+    """A fresh adaptive walk: (clock, counts, y, y_prev, ytmp, k, dense, tau, M, bias, G, rhs).
+
+    y is the state at clock[CLOCK_T], y_prev the one at clock[CLOCK_T_PREV];
+    k (7, 12) holds the stages (k[0] = y'(t)), dense (4, 12) the last accepted
+    step's continuous extension (`dp54_dense`); ytmp, tau, M, bias, G and rhs
+    are scratch (`state_rate`).
+    """
+    return (
+        np.zeros(4),
+        np.zeros(4, dtype=np.int64),
+        np.empty(N_STATE),
+        np.empty(N_STATE),
+        np.empty(N_STATE),
+        np.empty((7, N_STATE)),
+        np.empty((4, N_STATE)),
+        np.empty(N_DOF),
+        np.empty((N_DOF, N_DOF)),
+        np.empty(N_DOF),
+        np.empty(N_DOF),
+        np.empty(N_DOF),
+    )
+
+
+@kernel
+def dp54_begin(t, y0, breaks, pvec, table, step, walk):
+    """Start the walk at (t [s], y0) with a first trial step [s]; STATUS_OK or why y0 cannot start."""
+    clock, counts, y, _, _, k, _, tau, M, bias, G, rhs = walk
+    for j in range(N_STATE):
+        y[j] = y0[j]
+    clock[CLOCK_T_PREV] = clock[CLOCK_T] = t
+    clock[CLOCK_STEP_TAKEN] = 0.0
+    clock[CLOCK_STEP_NEXT] = step
+    for c in range(4):
+        counts[c] = 0
+    status = state_status(y, pvec)
+    if status != STATUS_OK:
+        return status
+    if not state_rate(t, y, pvec, table, False, tau, k[0], M, bias, G, rhs):
+        return STATUS_NOT_SPD
+    counts[COUNT_RHS] = 1
+    i_break = 0
+    while i_break < breaks.shape[0] and breaks[i_break] <= t:
+        i_break += 1
+    counts[COUNT_BREAK] = i_break
+    return STATUS_OK
+
+
+@kernel
+def dp54_step(t_final, breaks, pvec, table, rtol, atol, h_min, max_steps, walk):
+    """Try steps from the walk's current state until one is accepted: the one step-size controller.
+
+    The step size follows the error estimate alone. Steps end exactly at each
+    time in ``breaks`` (input discontinuities, sorted) and at t_final [s]; the
+    FSAL stage is re-evaluated after a break. Returns STATUS_OK with the walk
+    moved to the step's end (y_prev, dense and the clock describe the step, for
+    sampling), STATUS_STEP_BUDGET once accepted plus rejected steps reach
+    max_steps, STATUS_STEP_COLLAPSE if the step falls below h_min [s], or the
+    `state_status` of an accepted step's end state (the walk not moved).
+    """
+    clock, counts, y, y_prev, ytmp, k, dense, tau, M, bias, G, rhs = walk
+    while True:
+        if counts[COUNT_ACCEPTED] + counts[COUNT_REJECTED] >= max_steps:
+            return STATUS_STEP_BUDGET
+        t = clock[CLOCK_T]
+        step = clock[CLOCK_STEP_NEXT]
+        i_break = counts[COUNT_BREAK]
+        t_stop = t_final
+        if i_break < breaks.shape[0] and breaks[i_break] < t_stop:
+            t_stop = breaks[i_break]
+        hit = False
+        step_now = step
+        if t + step_now >= t_stop - 1e-12 * max(1.0, abs(t_stop)):
+            step_now = t_stop - t
+            hit = True
+        err = dp54_attempt(t, step_now, y, k, ytmp, pvec, table, rtol, atol, tau, M, bias, G, rhs)
+        counts[COUNT_RHS] += 6
+        if err > 1.0:
+            counts[COUNT_REJECTED] += 1
+            clock[CLOCK_STEP_NEXT] = step_now * max(MIN_FACTOR, SAFETY * err**-0.2)
+            if clock[CLOCK_STEP_NEXT] < h_min:
+                return STATUS_STEP_COLLAPSE
+            continue
+        counts[COUNT_ACCEPTED] += 1
+        status = state_status(ytmp, pvec)
+        if status != STATUS_OK:
+            return status
+        t_new = t_stop if hit else t + step_now
+        dp54_dense(y, ytmp, k, step_now, dense)
+        clock[CLOCK_T_PREV] = t
+        clock[CLOCK_T] = t_new
+        clock[CLOCK_STEP_TAKEN] = step_now
+        for j in range(N_STATE):
+            y_prev[j] = y[j]
+            y[j] = ytmp[j]
+            k[0, j] = k[6, j]
+        if i_break < breaks.shape[0] and t_new >= breaks[i_break]:
+            while i_break < breaks.shape[0] and breaks[i_break] <= t_new:
+                i_break += 1
+            counts[COUNT_BREAK] = i_break
+            state_rate(t_new, y, pvec, table, False, tau, k[0], M, bias, G, rhs)  # the input jumps here
+            counts[COUNT_RHS] += 1
+        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**-0.2)
+        # A step shortened to land on a break says nothing about the next one.
+        clock[CLOCK_STEP_NEXT] = max(step, step_now * factor) if hit else step_now * factor
+        return STATUS_OK
+
+
+@kernel
+def dp54_start(y0, t_out, breaks, pvec, table, h_init, out_y, out_tau, walk):
+    """Write sample 0 (y0 and the inputs at t_out[0]) and start the walk there (`dp54_begin`)."""
+    out_y[0, :] = y0
+    tau_at(t_out[0], table, out_tau[0])
+    return dp54_begin(t_out[0], y0, breaks, pvec, table, h_init, walk)
+
+
+@kernel
+def dp54_samples(
+    t_out, i_out, i_end, breaks, pvec, table, rtol, atol, h_min, max_steps, out_y, out_tau, walk
+):
+    """Samples i_out .. i_end - 1 of t_out into out_y and out_tau, stepping toward t_out[-1] as needed.
+
+    The samples come from each accepted step's 4th-order continuous extension,
+    so a fine output grid costs no extra steps, and a run advanced in several
+    calls (consecutive sample ranges, the same walk) takes the same steps as
+    in one. max_steps counts the steps of the whole walk. Returns (next sample
+    to write, status): STATUS_OK once i_end is reached, else as `dp54_step`.
+    """
+    clock, y_prev, dense = walk[0], walk[3], walk[6]
+    t_final = t_out[t_out.shape[0] - 1]
+    while True:
+        while i_out < i_end and t_out[i_out] <= clock[CLOCK_T]:  # inside the last accepted step
+            theta = (t_out[i_out] - clock[CLOCK_T_PREV]) / clock[CLOCK_STEP_TAKEN]
+            for j in range(N_STATE):
+                out_y[i_out, j] = dp54_interpolate(y_prev, dense, theta, j)
+            tau_at(t_out[i_out], table, out_tau[i_out])
+            i_out += 1
+        if i_out >= i_end:
+            return i_out, STATUS_OK
+        status = dp54_step(t_final, breaks, pvec, table, rtol, atol, h_min, max_steps, walk)
+        if status != STATUS_OK:
+            return i_out, status
+
+
 @kernel
 def dp54_integrate(
     y0, t_out, breaks, pvec, table, rtol, atol, h_init, h_min, max_steps, out_y, out_tau, stats
@@ -259,15 +421,12 @@ def dp54_advance(
 ):
     """Adaptive Dormand-Prince 5(4) with error control, sampled at times t_out.
 
-    The step size follows the error estimate alone: samples come from the
-    method's 4th-order continuous extension, so a fine output grid costs no
-    extra steps. Steps end exactly at each time in ``breaks`` (input
-    discontinuities, sorted) and at t_out[-1]; the FSAL stage is re-evaluated
-    after a break. The error norm is the RMS of err / (atol + rtol |y|).
-    stats receives [accepted steps, rejected steps, right-hand-side calls].
-    A run that needs more than max_steps steps stops with STATUS_STEP_BUDGET
-    (the samples so far are valid); one whose step falls below h_min with
-    STATUS_STEP_COLLAPSE.
+    The stepping is `dp54_step`'s, with t_final = t_out[-1]; the samples come
+    from the continuous extension (`dp54_samples`). The error norm is the RMS
+    of err / (atol + rtol |y|). stats receives [accepted steps, rejected steps,
+    right-hand-side calls]. A run that needs more than max_steps steps stops
+    with STATUS_STEP_BUDGET (the samples so far are valid); one whose step
+    falls below h_min [s] with STATUS_STEP_COLLAPSE.
     step_io[0] is the first step size to try [s], and receives the step the
     controller proposes next, so that consecutive calls over adjacent pieces
     of a run (the live engine's ticks) continue with the step it had found.
@@ -275,86 +434,19 @@ def dp54_advance(
     stopped by its step budget between two samples can continue.
     Returns (samples written, status).
     """
-    M = np.empty((N_DOF, N_DOF))
-    h = np.empty(N_DOF)
-    G = np.empty(N_DOF)
-    rhs = np.empty(N_DOF)
-    tau = np.empty(N_DOF)
-    k = np.empty((7, N_STATE))
-    dense = np.empty((4, N_STATE))
-    y = y0.copy()
-    ytmp = np.empty(N_STATE)
-    n_out = t_out.shape[0]
-    t_final = t_out[n_out - 1]
-    n_acc = 0
-    n_rej = 0
-    n_f = 0
-    t = t_out[0]
-    out_y[0, :] = y
-    tau_at(t, table, out_tau[0])
-    i_out = 1
-    stats[0] = stats[1] = stats[2] = 0
-    status = state_status(y, pvec)
-    if status != STATUS_OK:
-        return 1, status
-    if not state_rate(t, y, pvec, table, False, tau, k[0], M, h, G, rhs):
-        return 1, STATUS_NOT_SPD
-    n_f += 1
-    step = step_io[0]
-    i_break = 0
-    while i_break < breaks.shape[0] and breaks[i_break] <= t:
-        i_break += 1
-    budget_spent = False
-    while i_out < n_out:
-        if n_acc + n_rej >= max_steps:
-            budget_spent = True
-            break
-        t_stop = t_final
-        if i_break < breaks.shape[0] and breaks[i_break] < t_stop:
-            t_stop = breaks[i_break]
-        hit = False
-        step_now = step
-        if t + step_now >= t_stop - 1e-12 * max(1.0, abs(t_stop)):
-            step_now = t_stop - t
-            hit = True
-        err = dp54_attempt(t, step_now, y, k, ytmp, pvec, table, rtol, atol, tau, M, h, G, rhs)
-        n_f += 6
-        if err > 1.0:
-            n_rej += 1
-            step = step_now * max(MIN_FACTOR, SAFETY * err**-0.2)
-            if step < h_min:
-                break
-            continue
-        n_acc += 1
-        status = state_status(ytmp, pvec)
-        if status != STATUS_OK:
-            stats[0], stats[1], stats[2] = n_acc, n_rej, n_f
-            return i_out, status
-        t_new = t_stop if hit else t + step_now
-        dp54_dense(y, ytmp, k, step_now, dense)
-        while i_out < n_out and t_out[i_out] <= t_new:
-            theta = (t_out[i_out] - t) / step_now
-            for j in range(N_STATE):
-                out_y[i_out, j] = dp54_interpolate(y, dense, theta, j)
-            tau_at(t_out[i_out], table, out_tau[i_out])
-            i_out += 1
-        t = t_new
+    walk = dp54_walk()
+    clock, counts, y = walk[0], walk[1], walk[2]
+    status = dp54_start(y0, t_out, breaks, pvec, table, step_io[0], out_y, out_tau, walk)
+    written = 1
+    if status == STATUS_OK:
+        written, status = dp54_samples(
+            t_out, 1, t_out.shape[0], breaks, pvec, table, rtol, atol, h_min, max_steps, out_y, out_tau, walk
+        )
+    for c in range(3):
+        stats[c] = counts[c]
+    if status in (STATUS_OK, STATUS_STEP_BUDGET, STATUS_STEP_COLLAPSE):  # the walk is valid
+        step_io[0] = clock[CLOCK_STEP_NEXT]
+        last[0] = clock[CLOCK_T]
         for j in range(N_STATE):
-            y[j] = ytmp[j]
-            k[0, j] = k[6, j]
-        if i_break < breaks.shape[0] and t >= breaks[i_break]:
-            while i_break < breaks.shape[0] and breaks[i_break] <= t:
-                i_break += 1
-            state_rate(t, y, pvec, table, False, tau, k[0], M, h, G, rhs)  # the input jumps here
-            n_f += 1
-        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**-0.2)
-        # A step shortened to land on a break says nothing about the next one.
-        step = max(step, step_now * factor) if hit else step_now * factor
-    stats[0], stats[1], stats[2] = n_acc, n_rej, n_f
-    step_io[0] = step
-    last[0] = t
-    for j in range(N_STATE):
-        last[1 + j] = y[j]
-    if i_out < n_out:
-        return i_out, STATUS_STEP_BUDGET if budget_spent else STATUS_STEP_COLLAPSE
-    return n_out, STATUS_OK
+            last[1 + j] = y[j]
+    return written, status
