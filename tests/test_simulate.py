@@ -463,8 +463,8 @@ def test_callable_input_is_a_zero_order_hold():
 def test_progress_callback(method):
     """progress(t_done, t_end) is called after each chunk with increasing times ending at t_end.
 
-    For RK4 the chunked run is the same arithmetic as the unchunked one (bit-identical);
-    for the adaptive method the restarts change the steps, so agreement to 1e-7.
+    The chunked run is the same arithmetic as the unchunked one (bit-identical): RK4 restarts
+    from the last sample, the adaptive method carries its steps over (tests/test_progress_invariance.py).
     """
     calls = []
     kw = INTEGRATORS[method]
@@ -483,10 +483,8 @@ def test_progress_callback(method):
     assert len(calls) >= 2
     assert all(b == 3.0 for _, b in calls)
     assert done == sorted(done) and done[-1] == 3.0
-    if method == "rk4":
-        assert np.array_equal(tr.q, plain.q) and np.array_equal(tr.qd, plain.qd)
-    else:
-        assert _state_error(tr, plain) < 1e-7
+    assert np.array_equal(tr.q, plain.q) and np.array_equal(tr.qd, plain.qd)
+    assert _state_error(tr, plain) < 1e-7
 
 
 def test_check_trajectory_reports_model_checks(errlog):
