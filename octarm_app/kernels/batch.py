@@ -8,7 +8,8 @@ shared) and leaves one summary row (`ROW_*` below) and, if asked, every
 A run is the same computation as `octarm_app.sim.simulate` makes with the same
 arguments, to the bit:
 
-- "rk4" calls `integrators.rk4_integrate` over the whole grid, as `simulate` does;
+- "rk4" calls `integrators.rk4_integrate` over consecutive blocks of the grid
+  (the same steps as one call over the whole grid, as `simulate` makes it);
 - "adaptive" runs `dp54_summary`: the steps of `integrators.dp54_step`, the one
   step-size controller that `simulate` uses too, sampled by a dense output
   that evaluates only what a summary needs: the three section
@@ -129,33 +130,52 @@ def dp54_summary(
     return i_out, status
 
 
+RK4_BLOCK = 256  # samples per `rk4_integrate` call in `rk4_summary`: its scratch is (257, 18) floats
+
+
 @kernel
 def rk4_summary(y0, t_grid, pvec, table, stride, traj_y, traj_tau, row):
-    """`integrators.rk4_integrate` over t_grid, reduced to a summary row as `dp54_summary` does."""
+    """`integrators.rk4_integrate` over t_grid, reduced to a summary row as `dp54_summary` does.
+
+    The grid is integrated in blocks of `RK4_BLOCK` intervals, each block
+    starting from the last sample of the one before: the same steps, to the
+    bit, as one call over the whole grid, in a fixed amount of memory (the
+    whole trajectory of a 5,000,000-sample run would take 720 MB per run).
+    """
     n = t_grid.shape[0]
-    out_y = np.empty((n, N_STATE))
-    out_tau = np.empty((n, N_DOF))
-    written, status = rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau)
-    min_len = out_y[0, 0]
+    out_y = np.empty((RK4_BLOCK + 1, N_STATE))
+    out_tau = np.empty((RK4_BLOCK + 1, N_DOF))
+    y = y0.copy()  # the state at the block's first sample
+    min_len = y0[0]
     i_min = 0
-    for i in range(written):
-        for j in range(3):
-            if out_y[i, j] < min_len:
-                min_len = out_y[i, j]
-                i_min = i
+    a = 0  # the block's first sample in t_grid
+    while True:
+        b = min(a + RK4_BLOCK, n - 1)
+        got, status = rk4_integrate(y, t_grid[a : b + 1], pvec, table, out_y, out_tau)
+        for i in range(0 if a == 0 else 1, got):  # a block's first sample is the last one's end
+            for j in range(3):
+                if out_y[i, j] < min_len:
+                    min_len = out_y[i, j]
+                    i_min = a + i
+            if stride > 0 and (a + i) % stride == 0:
+                m = (a + i) // stride
+                for j in range(N_STATE):
+                    traj_y[m, j] = out_y[i, j]
+                for j in range(N_DOF):
+                    traj_tau[m, j] = out_tau[i, j]
+        written = a + got
+        if status != STATUS_OK or b == n - 1:
+            break
+        for j in range(N_STATE):
+            y[j] = out_y[got - 1, j]
+        a = b
     for j in range(N_STATE):
-        row[ROW_Y + j] = out_y[written - 1, j]
+        row[ROW_Y + j] = out_y[got - 1, j]
     row[ROW_MIN_LENGTH] = min_len
     row[ROW_MIN_INDEX] = i_min
     row[ROW_STEPS] = written - 1
     row[ROW_REJECTED] = 0.0
     row[ROW_RHS] = 4 * (written - 1)
-    if stride > 0:
-        for i in range(0, written, stride):
-            for j in range(N_STATE):
-                traj_y[i // stride, j] = out_y[i, j]
-            for j in range(N_DOF):
-                traj_tau[i // stride, j] = out_tau[i, j]
     return written, status
 
 
