@@ -92,7 +92,7 @@ def run_scipy(
             )
         except _NotPositiveDefiniteError:
             return written, layout.STATUS_NOT_SPD
-        stats[0] += sol.t.shape[0]
+        stats[0] += len(sol.sol.ts) - 1  # the dense output has one segment per accepted step
         stats[2] += sol.nfev
         for j in range(sol.t.shape[0]):
             yj = np.ascontiguousarray(sol.y[:, j])

@@ -127,8 +127,9 @@ def simulate(
     Trajectory
         The samples at t = 0, dt, ..., t_end. Its ``info`` records the method,
         dt, t_end, the tolerances, the input schedule, the step counts
-        (``steps``, ``rejected_steps``, ``rhs_evaluations``) and ``status``
-        ("ok").
+        (``steps``, ``rejected_steps``, ``rhs_evaluations``; for "scipy" the
+        solver's accepted steps and its ``nfev``, rejected steps not being
+        reported by solve_ivp) and ``status`` ("ok").
 
     Raises
     ------
