@@ -80,24 +80,24 @@ def max_state_error(traj, ref) -> float:
 
 
 @njit(nogil=True)
-def _fd_loop(Q, QD, tau, pvec, n_rep, qdd, M, h, G, rhs):
+def _fd_loop(Q, QD, tau, pvec, n_rep, qdd, M, bias, G, rhs):
     """n_rep sweeps of forward_dynamics_into over the states (Q, QD); returns a checksum."""
     acc = 0.0
     for _ in range(n_rep):
         for j in range(Q.shape[0]):
-            karm.forward_dynamics_into(Q[j], QD[j], tau, pvec, qdd, M, h, G, rhs)
+            karm.forward_dynamics_into(Q[j], QD[j], tau, pvec, qdd, M, bias, G, rhs)
             acc += qdd[0] + qdd[5]
     return acc
 
 
 @njit(nogil=True)
-def _terms_loop(Q, QD, pvec, n_rep, M, h, G):
+def _terms_loop(Q, QD, pvec, n_rep, M, bias, G):
     """The same sweeps over arm_terms alone (M, h, G; no force assembly, no solve)."""
     acc = 0.0
     for _ in range(n_rep):
         for j in range(Q.shape[0]):
-            karm.arm_terms(Q[j], QD[j], pvec, M, h, G)
-            acc += M[0, 0] + h[5]
+            karm.arm_terms(Q[j], QD[j], pvec, M, bias, G)
+            acc += M[0, 0] + bias[5]
     return acc
 
 
@@ -123,18 +123,18 @@ def bench_forward_dynamics(table: Table, repeats: int) -> dict:
     tau = np.array([0.0, 0.0, 1e-4, 0.0, 0.0, 1e-6])
     qdd = np.empty(6)
     M = np.empty((6, 6))
-    h = np.empty(6)
+    bias = np.empty(6)  # the bias forces h(q, q')
     G = np.empty(6)
     rhs = np.empty(6)
-    _fd_loop(Q, QD, tau, pvec, 1, qdd, M, h, G, rhs)  # compile
-    _terms_loop(Q, QD, pvec, 1, M, h, G)
+    _fd_loop(Q, QD, tau, pvec, 1, qdd, M, bias, G, rhs)  # compile
+    _terms_loop(Q, QD, pvec, 1, M, bias, G)
     n_rep = 20
 
     def loop():
-        _fd_loop(Q, QD, tau, pvec, n_rep, qdd, M, h, G, rhs)
+        _fd_loop(Q, QD, tau, pvec, n_rep, qdd, M, bias, G, rhs)
 
     best = interleaved_best(
-        {"loop": loop, "terms": lambda: _terms_loop(Q, QD, pvec, n_rep, M, h, G)}, repeats
+        {"loop": loop, "terms": lambda: _terms_loop(Q, QD, pvec, n_rep, M, bias, G)}, repeats
     )
     t_loop = best["loop"] / (n_rep * n_states)
     t_terms = best["terms"] / (n_rep * n_states)
