@@ -19,10 +19,6 @@ import pytest
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
-# octarm_app.sweeps first: every in-process run then links the build of arm_terms that the sweep
-# processes link, so this session's rows equal the CLI's and Dask workers' bit for bit
-# (docs/sweeps.md, "Results do not depend on how they were executed").
-import octarm_app.sweeps  # noqa: F401
 from octarm_app import ArmParams
 
 # Hypothesis profiles: modest example counts (the suite must stay well under 3 minutes on 2 cores).

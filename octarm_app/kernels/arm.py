@@ -2,8 +2,8 @@
 
 Everything here is a pure function on float arrays (no Python objects, no I/O),
 compiled with the options of `_jit` (``nogil=True``, so that the browser app
-can run it in a thread beside its web server; IEEE arithmetic except for
-`arm_terms`, whose fastmath flags `_jit` explains). The equations are those
+can run it in a thread beside its web server; strict IEEE arithmetic, which
+`_jit` explains). The equations are those
 of MODEL.md; `docs/model.md` maps each one to the function below that
 implements it.
 
@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from ._jit import fastmath_kernel, kernel
+from ._jit import kernel
 from .layout import (
     N_DOF,
     P_DAMPING,
@@ -140,7 +140,7 @@ def _local_point(u, d, k, dd, kd, c, s):
     return wx, wz, wdx, wdz, wkx, wkz, wdotx, wdotz, waccx, waccz
 
 
-@fastmath_kernel
+@kernel
 def arm_terms(q, qd, pvec, M, h, G):
     """Mass matrix, bias force and gravity force at (q, q'); returns the gravity potential.
 

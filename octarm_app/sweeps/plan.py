@@ -36,7 +36,7 @@ from ..core.trajectory import Trajectory, describe_status
 from ..io.presets import MAX_MAGNITUDE, PresetError, _Context, _what, preset_from_raw
 from ..kernels import batch as kb
 from ..kernels import layout
-from ..kernels.arm import arm_terms, trajectory_outputs_kernel
+from ..kernels.arm import trajectory_outputs_kernel
 from ..kernels.layout import Method
 from ..sim.simulate import (
     DEFAULT_ATOL,
@@ -158,25 +158,6 @@ class ChunkResult:
     status: tuple[str, ...]
     wall_time: np.ndarray
     trajectory: dict | None
-
-
-def _load_arm_terms() -> None:
-    """Load the stand-alone build of `kernels.arm.arm_terms` (float64), before any kernel that calls it.
-
-    Numba links a call to a kernel to the first build of it that the process
-    loaded: the stand-alone one (what `model.mass_matrix`, `model.energy`, ...
-    call) or the copy compiled into the first integrator loaded. The two differ
-    in their last bits (arm_terms is compiled with reassociation, see
-    `kernels._jit`), so without this a run's last bits would depend on what the
-    process had called before. Every process that imports this module before
-    running a kernel (the command line, every pool and Dask worker) links the
-    same build, so their rows agree bit for bit.
-    """
-    q = np.array([0.3, 0.3, 0.3, 0.0, 0.0, 0.0])
-    arm_terms(q, np.zeros(6), ArmParams().to_vector(), np.empty((6, 6)), np.empty(6), np.empty(6))
-
-
-_load_arm_terms()
 
 
 # --------------------------------------------------------------------------- checks
