@@ -11,10 +11,6 @@ from ..kernels import integrators as ki
 from ..kernels import layout
 
 
-class _NotPositiveDefiniteError(Exception):
-    pass
-
-
 class _LengthEvent:
     """solve_ivp's terminal event of section i reaching min_length while it shortens."""
 
@@ -66,32 +62,30 @@ def run_scipy(
             done = marks.pop()
         progress(done, t_end)
 
+    last_not_spd = [False]  # whether the latest evaluation met a mass matrix not positive definite
     for a, b in itertools.pairwise(edges):
 
         def fun(t, y, b=b):
             report(t)
             # ki.state_rate is looked up at each call, so that a test can wrap it.
-            if not ki.state_rate(
-                t, np.ascontiguousarray(y), pvec, schedule_table, t >= b, tau, ydot, *scratch
-            ):
-                raise _NotPositiveDefiniteError
-            return ydot.copy()
+            spd = ki.state_rate(t, np.ascontiguousarray(y), pvec, schedule_table, t >= b, tau, ydot, *scratch)
+            last_not_spd[0] = not spd
+            # A trial stage where M is not positive definite: NaN rates make the solver reject the
+            # step and shrink it, as the adaptive kernel does; only if it cannot get past does the run stop.
+            return ydot.copy() if spd else np.full(layout.N_STATE, np.nan)
 
         sel = np.nonzero(((t_grid > a) | ((t_grid == a) & (written == 0))) & (t_grid <= b))[0]
-        try:
-            sol = solve_ivp(
-                fun,
-                (a, b),
-                y,
-                method="DOP853",
-                t_eval=t_grid[sel],
-                rtol=rtol,
-                atol=atol,
-                dense_output=True,
-                events=events,
-            )
-        except _NotPositiveDefiniteError:
-            return written, layout.STATUS_NOT_SPD
+        sol = solve_ivp(
+            fun,
+            (a, b),
+            y,
+            method="DOP853",
+            t_eval=t_grid[sel],
+            rtol=rtol,
+            atol=atol,
+            dense_output=True,
+            events=events,
+        )
         stats[0] += len(sol.sol.ts) - 1  # the dense output has one segment per accepted step
         stats[2] += sol.nfev
         for j in range(sol.t.shape[0]):
@@ -104,8 +98,8 @@ def run_scipy(
             written = sel[j] + 1
         if sol.status == 1:  # a length event fired
             return written, layout.STATUS_MIN_LENGTH
-        if sol.status != 0:
-            return written, layout.STATUS_NONFINITE
+        if sol.status != 0:  # the step collapsed: at M not positive definite, or at non-finite rates
+            return written, layout.STATUS_NOT_SPD if last_not_spd[0] else layout.STATUS_NONFINITE
         y = np.ascontiguousarray(sol.sol(b))  # the last step ends exactly at b
     if progress is not None:
         progress(t_end, t_end)

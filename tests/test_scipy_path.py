@@ -1,4 +1,10 @@
-"""method="scipy" reports the solver's work: ``steps`` are DOP853's accepted steps, not output samples."""
+"""The reference path, method="scipy": the solver's own counts, and trial steps outside the domain.
+
+``steps`` are DOP853's accepted steps, not output samples. A trial stage
+where the mass matrix is not positive definite makes the solver reject the
+step and retry a shorter one (as the adaptive kernel does), instead of
+ending the run there with none of its samples.
+"""
 
 from __future__ import annotations
 
@@ -49,3 +55,26 @@ def test_scipy_steps_are_the_solvers_accepted_steps():
     # solve_ivp's count adds the dense output's extra stages to the stepping's own.
     assert fine.info["rhs_evaluations"] >= nfev
     assert fine.info["steps"] < len(fine.t) - 1  # a thousand samples from far fewer steps
+
+
+def test_a_trial_stage_outside_the_domain_is_rejected_not_fatal(monkeypatch):
+    """straight_start at rest on its rest pose: the error estimate is zero, so DOP853 grows its steps
+    until a trial stage lands where M is not positive definite; the run goes on past it."""
+    preset = oa.load_preset("straight_start")
+    real = ki.state_rate
+    refused = [0]
+
+    def counting_rate(*args):
+        ok = real(*args)
+        refused[0] += not ok
+        return ok
+
+    monkeypatch.setattr(ki, "state_rate", counting_rate)
+    run = oa.simulate_preset(preset, t_end=T_END, method="scipy", rtol=RTOL, atol=ATOL)
+    assert refused[0] >= 1  # the case arose
+    assert run.info["status"] == "ok" and len(run.t) == round(T_END / preset.dt) + 1
+    monkeypatch.undo()
+    reference = oa.simulate_preset(preset, t_end=T_END, method="adaptive", rtol=1e-10, atol=1e-12)
+    scale = max(1.0, float(np.abs(reference.qd).max()))
+    assert np.abs(run.q - reference.q).max() <= 1e-6 * scale
+    assert np.abs(run.qd - reference.qd).max() <= 1e-6 * scale
