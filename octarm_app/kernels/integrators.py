@@ -4,6 +4,13 @@ The state is y = [q, q'] (12 entries). The inputs tau(t) come from a schedule
 table (`octarm_app.core.schedule.Schedule.table`), evaluated by `tau_at`, so a
 whole trajectory runs without returning to Python. Each loop stops at the
 first sample where the state fails `state_status` and reports why.
+
+The adaptive method has one step-size controller, `dp54_step`, which moves a
+walk (`dp54_walk`: the state, stages, dense output, clock and counts) by one
+accepted step; `dp54_samples` (behind `dp54_advance`: `simulate`, the closed
+loop, the live engine) and `batch.dp54_summary` (the sweeps) only sample its
+steps. A walk can be advanced sample range by sample range and takes the
+same steps as in one call.
 Compiled with the options of `_jit`: nogil, and no fastmath, since
 `state_status` and the step control rely on NaN and inf behaving as IEEE 754
 says.
