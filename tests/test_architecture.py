@@ -30,8 +30,8 @@ LAYERS = (
 UI_ONLY = ("viser",)
 
 
-def module_name(path: Path) -> str:
-    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+def module_name(path: Path, package: Path = PACKAGE) -> str:
+    parts = path.relative_to(package.parent).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
@@ -179,4 +179,43 @@ def test_the_checker_sees_violations():
     assert _resolve("octarm_app.core.params", False, node) == ["octarm_app.app"]
     assert _resolve("octarm_app.io.presets", False, ast.parse("from .. import core\n").body[0]) == [
         "octarm_app.core"
+    ]
+
+
+MAX_MODULE_LINES = 400  # outside kernels/, whose Numba loops read best whole
+MAX_CLASS_LINES = 300
+
+
+def oversized(package: Path = PACKAGE) -> list[str]:
+    """Modules over MAX_MODULE_LINES lines (kernels/ aside) and classes over MAX_CLASS_LINES."""
+    found = []
+    for path in sorted(package.rglob("*.py")):
+        text = path.read_text()
+        name = module_name(path, package)
+        lines = len(text.splitlines())
+        if not name.startswith("octarm_app.kernels") and lines > MAX_MODULE_LINES:
+            found.append(f"{name}: {lines} lines (at most {MAX_MODULE_LINES})")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ClassDef) and node.end_lineno is not None:
+                size = node.end_lineno - node.lineno + 1
+                if size > MAX_CLASS_LINES:
+                    found.append(f"{name}.{node.name}: {size} lines (at most {MAX_CLASS_LINES})")
+    return found
+
+
+def test_modules_and_classes_stay_small():
+    """A module a newcomer reads in one sitting: split one that grows past the limit by what it does."""
+    too_big = oversized()
+    assert not too_big, "split these:\n" + "\n".join(too_big)
+
+
+def test_the_size_rule_bites(tmp_path):
+    package = tmp_path / "octarm_app"
+    (package / "kernels").mkdir(parents=True)
+    (package / "big.py").write_text("x = 1\n" * (MAX_MODULE_LINES + 1))
+    (package / "kernels" / "loop.py").write_text("x = 1\n" * (MAX_MODULE_LINES + 1))
+    (package / "wide.py").write_text("class Wide:\n" + "    x = 1\n" * MAX_CLASS_LINES)
+    assert oversized(package) == [
+        f"octarm_app.big: {MAX_MODULE_LINES + 1} lines (at most {MAX_MODULE_LINES})",
+        f"octarm_app.wide.Wide: {MAX_CLASS_LINES + 1} lines (at most {MAX_CLASS_LINES})",
     ]

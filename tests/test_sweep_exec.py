@@ -178,9 +178,8 @@ def test_resume_after_sigterm_and_sigkill_equals_an_uninterrupted_run(tmp_path):
     assert done.returncode == 0, done.stderr
     assert all((out / CHUNKS / name).stat().st_mtime_ns == t for name, t in before.items())
 
-    # An uninterrupted run of the same sweep gives the same files, but for the wall times. It runs
-    # through the command line too: this test's own process may have linked the other build of
-    # the fastmath arm_terms before importing the sweeps (docs/sweeps.md, "Results do not depend").
+    # An uninterrupted run of the same sweep gives the same files, but for the wall times; it runs
+    # through the command line, as the resumed one did.
     fresh = tmp_path / "fresh"
     whole = [*cli_command(), "sweep", str(spec_path), "-o", str(fresh), "--workers", "2", "--no-progress"]
     done = subprocess.run(whole, capture_output=True, text=True, timeout=120)
