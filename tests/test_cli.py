@@ -88,11 +88,12 @@ def test_presets_lists_each_with_its_description(capsys):
 
 
 class ServeCalls(list):
-    """(host, port, preset) of each serve() call; ``paused`` holds the paused keyword of each."""
+    """(host, port, preset) of each serve() call; ``paused`` and ``download_port`` hold those keywords."""
 
     def __init__(self):
         super().__init__()
         self.paused: list[bool] = []
+        self.download_port: list[int | None] = []
 
 
 @pytest.fixture
@@ -100,9 +101,12 @@ def fake_app(monkeypatch):
     calls = ServeCalls()
     module = types.ModuleType("octarm_app.app")
 
-    def serve(host: str = "127.0.0.1", port: int = 8080, preset: str = DEFAULT_PRESET, *, paused) -> None:
+    def serve(
+        host: str = "127.0.0.1", port: int = 8080, preset: str = DEFAULT_PRESET, *, paused, download_port
+    ) -> None:
         calls.append((host, port, preset))
         calls.paused.append(paused)
+        calls.download_port.append(download_port)
 
     module.serve = serve
     monkeypatch.setitem(sys.modules, "octarm_app.app", module)
@@ -143,6 +147,21 @@ def test_serve_paused_flag(fake_app, argv, paused):
     assert cli.main(argv) == 0
     assert fake_app.paused == [paused]
     assert len(fake_app) == 1
+
+
+@pytest.mark.parametrize(
+    "argv, download_port",
+    [([], None), (["--download-port", "8081"], 8081), (["serve", "--download-port", "0"], 0)],
+)
+def test_serve_download_port(fake_app, argv, download_port):
+    assert cli.main(argv) == 0
+    assert fake_app.download_port == [download_port]
+
+
+def test_serve_refuses_a_bad_download_port(fake_app, capsys):
+    assert cli.main(["--download-port", "70000"]) == 2
+    assert "port must be in 0..65535, got 70000" in capsys.readouterr().err
+    assert fake_app == []
 
 
 def test_serve_help_describes_paused():

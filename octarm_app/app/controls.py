@@ -28,7 +28,6 @@ import viser
 
 from ..core.control import CONTROLLER_LABELS
 from ..core.preset import Preset
-from ..io.downloads import csv_gz_bytes, run_zip_bytes
 from ..live import engine as eng
 from ..live.inputs import (
     CONTROL_MODE,
@@ -44,6 +43,8 @@ from ..live.inputs import (
     NumberInput,
 )
 from . import firewall
+from .downloads import Downloads
+from .file_server import FileServer
 from .viser_internals import publish_value
 
 log = logging.getLogger(__name__)
@@ -74,14 +75,19 @@ def _same(a, b) -> bool:
 
 
 class ControlPanel:
-    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, presets: dict[str, Preset]):
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        engine: eng.SimEngine,
+        presets: dict[str, Preset],
+        files: FileServer | None = None,
+    ):
         self._server = server
         self._engine = engine
         self._presets = dict(presets)
         self._bindings: list[Binding] = []
         self._origin: OrderedDict[int, int] = OrderedDict()  # command seq -> client id
         self._origin_lock = threading.Lock()
-        self._download_lock = threading.Lock()
         self._shown_preset_seq = -1
         gui = server.gui
         snap = engine.snapshot()
@@ -157,10 +163,7 @@ class ControlPanel:
             with gui.add_folder("Extensions"):
                 self.vectors = [self._vector(vec) for vec in VECTOR_INPUTS]
         with gui.add_folder("Data"):
-            self.download_csv = gui.add_button("Download CSV (.csv.gz)")
-            self.download_csv.on_click(self._guarded(self._on_download_csv))
-            self.download_run = gui.add_button("Download run: CSV + metadata (.zip)")
-            self.download_run.on_click(self._guarded(self._on_download_run))
+            self.downloads = Downloads(server, engine, files, self._guarded, self.notify)
             self.recording = gui.add_markdown("")
         self.reconcile(snap)
 
@@ -292,34 +295,6 @@ class ControlPanel:
         if preset is None:  # only the offered names: never a path from the browser
             raise InvalidCommandError(f"unknown preset {name!r}")
         return eng.LoadPreset(preset)
-
-    def _download(self, event, build) -> None:
-        if event.client is None:
-            return
-        if not self._download_lock.acquire(blocking=False):
-            self.notify(event.client, "Download", "another download is being prepared; try again in a moment")
-            return
-        try:
-            name, data = build()
-        finally:
-            self._download_lock.release()
-        event.client.send_file_download(name, data, save_immediately=True)
-
-    def _on_download_csv(self, event) -> None:
-        def build():
-            _, chunks = self._engine.export()
-            data, _, _ = csv_gz_bytes(chunks)
-            return "octarm_trajectory.csv.gz", data
-
-        self._download(event, build)
-
-    def _on_download_run(self, event) -> None:
-        def build():
-            export, chunks = self._engine.export()
-            data, _ = run_zip_bytes(chunks, "octarm_trajectory", export.params, export.info)
-            return "octarm_trajectory.zip", data
-
-        self._download(event, build)
 
     def notify(self, client, title: str, body: str) -> None:
         clients = [client] if client is not None else list(self._server.get_clients().values())

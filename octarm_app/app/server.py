@@ -39,6 +39,7 @@ from ..kernels.layout import (
 from ..live import engine as eng
 from ..live.inputs import InvalidCommandError, check_preset_fits
 from .controls import ControlPanel
+from .file_server import FileServer
 from .readouts import format_control, format_readouts, format_status
 from .runs import RunsPanel
 from .scene import SECTION_COLORS, ArmScene
@@ -75,14 +76,21 @@ def is_loopback(host: str) -> bool:
 class ArmApp:
     """The scene and the GUI of one server, fed from one engine."""
 
-    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, presets: dict[str, Preset]):
-        """``presets``: what the preset dropdown offers, by name (`app_presets`)."""
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        engine: eng.SimEngine,
+        presets: dict[str, Preset],
+        files: FileServer | None = None,
+    ):
+        """``presets``: what the preset dropdown offers, by name (`app_presets`); ``files``: where
+        downloads are served (without it they go through viser's websocket)."""
         self.server = server
         self.engine = engine
         server.gui.configure_theme(show_share_button=False, control_width="medium")
         snap = engine.snapshot()
         self.scene = ArmScene(server, snap.q, snap.params.radius)
-        self.controls = ControlPanel(server, engine, presets)
+        self.controls = ControlPanel(server, engine, presets, files)
         self.target = TargetControl(server, self.controls.post_from, self.controls.notify)
         self.runs = RunsPanel(server, engine, self.controls.post_from, self.controls.notify)
         gui = server.gui
@@ -285,6 +293,16 @@ def _warm_up_in_background(panel: _StartupPanel, stop: threading.Event, controll
     return time.monotonic() - start
 
 
+def start_file_server(host: str, app_port: int, port: int | None) -> FileServer:
+    """The downloads' HTTP server on ``port``, or (None) on the app's port + 1 if free, else any free one."""
+    if port is not None:
+        return FileServer(host, port).start()
+    try:
+        return FileServer(host, app_port + 1 if 0 < app_port < 65535 else 0).start()
+    except OSError:  # taken: any free port (the page is told which)
+        return FileServer(host, 0).start()
+
+
 def serve(
     host: str = "127.0.0.1",
     port: int = 8080,
@@ -293,6 +311,7 @@ def serve(
     paused: bool = False,
     stop: threading.Event | None = None,
     on_ready=None,
+    download_port: int | None = None,
 ) -> None:
     """Run the browser app until Ctrl-C, SIGTERM, or until ``stop`` is set.
 
@@ -304,6 +323,8 @@ def serve(
         lie within the app's declared inputs (`octarm_app.live.inputs`).
     paused: start with the simulation paused (default: it plays at once).
     on_ready: called with the bound URL once the arm is live (tests use it).
+    download_port: port of the downloads' plain HTTP server, on the same host
+        (`file_server`); None: the app's port + 1 if it is free, else any free one.
     """
     loaded = load_preset(preset)
     try:
@@ -324,13 +345,15 @@ def serve(
         # `docker stop` and service managers send SIGTERM: shut down as cleanly as on Ctrl-C.
         previous_sigterm = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     engine = None
+    files = None
     try:
+        files = start_file_server(host, server.get_port(), download_port)
         server.gui.configure_theme(show_share_button=False, control_width="medium")
         shown_host = "127.0.0.1" if host in ("0.0.0.0", "localhost") else host
         url = f"http://{shown_host}:{server.get_port()}"
         print(
             f"octarm_app: serving {host}:{server.get_port()}, preset {loaded.name!r}: "
-            f"open {url}  (Ctrl-C to stop)",
+            f"open {url}  (Ctrl-C to stop; downloads on port {files.port})",
             flush=True,
         )
         panel = _StartupPanel(server)
@@ -341,7 +364,7 @@ def serve(
             return
         panel.remove()
         engine = eng.SimEngine(loaded)
-        app = ArmApp(server, engine, app_presets(loaded))
+        app = ArmApp(server, engine, app_presets(loaded), files)
         engine.start()
         if not with_controllers:
             threading.Thread(
@@ -361,6 +384,8 @@ def serve(
     finally:
         if engine is not None:
             engine.stop()
+        if files is not None:
+            files.stop()
         server.stop()
         if previous_sigterm is not None:
             signal.signal(signal.SIGTERM, previous_sigterm)

@@ -21,6 +21,12 @@ def add_serve_options(p: argparse.ArgumentParser, suppress: bool) -> None:
     )
     p.add_argument("--port", type=port_number, default=default(8080), help="TCP port (default 8080)")
     p.add_argument(
+        "--download-port",
+        type=port_number,
+        default=default(None),
+        help="TCP port of the downloads, plain HTTP (default: the app's port + 1, or any free one)",
+    )
+    p.add_argument(
         "--preset",
         default=default(DEFAULT_PRESET),
         help=f"preset name or .toml path to start with (default {DEFAULT_PRESET})",
@@ -50,7 +56,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"{PROG}: the browser app is not available: {exc}", file=sys.stderr)
         return EXIT_FAIL
     try:
-        serve(host=args.host, port=args.port, preset=args.preset, paused=args.paused)
+        serve(
+            host=args.host,
+            port=args.port,
+            preset=args.preset,
+            paused=args.paused,
+            download_port=args.download_port,
+        )
     except KeyboardInterrupt:
         print(f"{PROG}: stopped", file=sys.stderr)
     return EXIT_OK
