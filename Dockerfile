@@ -1,6 +1,6 @@
 # The octarm_app browser app in a container:
-#   docker build -t octarm . && docker run -p 8080:8080 octarm
-# then open http://localhost:8080/.
+#   docker build -t octarm . && docker run -p 8080:8080 -p 8081:8081 octarm
+# then open http://localhost:8080/ (downloads are served on 8081: map it to the same port).
 #
 # Numba compiles the kernels once, at build time, into NUMBA_CACHE_DIR, so the
 # container starts in seconds. The cache is for the build machine's CPU; to run
@@ -34,7 +34,7 @@ RUN python -c "from octarm_app.live.engine import warm_up; warm_up()" \
  && octarm-app check paper_step_extension --t-end 0.2 --method adaptive --no-progress \
  && octarm-app presets
 
-EXPOSE 8080
+EXPOSE 8080 8081
 
-# 0.0.0.0 inside the container, so that `docker run -p 8080:8080` reaches it.
-CMD ["octarm-app", "--host", "0.0.0.0", "--port", "8080"]
+# 0.0.0.0 inside the container, so that `docker run -p 8080:8080 -p 8081:8081` reaches it.
+CMD ["octarm-app", "--host", "0.0.0.0", "--port", "8080", "--download-port", "8081"]

@@ -78,10 +78,12 @@ def test_numba_cache_is_warmed_at_build_time_as_that_user():
     )
 
 
-def test_exposes_8080_and_serves_on_all_interfaces():
+def test_exposes_8080_and_8081_and_serves_on_all_interfaces():
+    """The app on 8080 and its downloads on 8081, both exposed and both named on the command line (a
+    container's ports are mapped one by one, so the download port must not be left to chance)."""
     steps = instructions()
     exposed = [p.split("/")[0] for k, a in steps if k == "EXPOSE" for p in a.split()]
-    assert "8080" in exposed
+    assert "8080" in exposed and "8081" in exposed
     cmds = [a for k, a in steps if k == "CMD"]
     assert len(cmds) == 1
     argv = exec_form(cmds[0])
@@ -91,7 +93,7 @@ def test_exposes_8080_and_serves_on_all_interfaces():
     assert argv[0] == "octarm-app"
     args = cli.build_parser().parse_args(argv[1:])
     assert args.command in (None, "serve")
-    assert args.host == "0.0.0.0" and args.port == 8080
+    assert args.host == "0.0.0.0" and args.port == 8080 and args.download_port == 8081
 
 
 def test_dockerignore_keeps_the_context_small():
