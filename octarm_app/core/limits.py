@@ -17,6 +17,10 @@ MAX_MAGNITUDE = 1e6
 """Largest |number| in a preset, a sweep value or a live command (state, rates, torques) [SI units]: far
 beyond any arm, and small enough that every product the kernels form stays finite."""
 
+RECORDING_SAMPLES = 360_000
+"""Samples the live app's recording keeps (30 min at 200 Hz): whatever it records, `io.run_csv` must read
+back, so its limits are derived from this."""
+
 MIN_SECTION_LENGTH = 0.01
 """Default smallest admissible section length [m] (`ArmParams.min_length`)."""
 

@@ -12,7 +12,15 @@ are decoded, split and converted with ``float``. A bad file raises
 `RunFileError` naming the file, the line and the column at fault: a number
 that is not one, a missing column or field, time not increasing, a section
 length not above ``min_length``, a value that is not finite. Limits:
-`MAX_RUN_BYTES` (decompressed) and `MAX_RUN_ROWS`.
+`MAX_RUN_BYTES` (decompressed) and `MAX_RUN_ROWS`, derived from what the app
+records (`core.limits.RECORDING_SAMPLES`): a full recording, downloaded, loads
+back with a quarter to spare.
+
+A well-formed file is read by pyarrow's CSV reader (C++: a full 30 min
+recording, 160 MB of text, in a second or two instead of half a minute) and
+checked with whole-array tests; a file any test refuses is read again row by
+row, which finds the first fault and names its line and column. Both readers
+parse numbers to the nearest double, so a file gives the same arrays either way.
 """
 
 from __future__ import annotations
@@ -26,15 +34,20 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
 
-from ..core.limits import short_section
+from ..core.limits import RECORDING_SAMPLES, short_section
 from ..core.params import ArmParams
 from ..core.trajectory import Trajectory
 from ..kernels.layout import SAMPLE_COLUMNS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
-from .trajectory_csv import sidecar_path
+from .trajectory_csv import CONTROLLED_COLUMNS, sidecar_path
 
-MAX_RUN_BYTES = 64 * 2**20  # [bytes] of CSV text, after decompression (~150,000 rows of this project's CSV)
-MAX_RUN_ROWS = 1_000_000  # data rows
+WIDEST_ROW_BYTES = len(CONTROLLED_COLUMNS) * 25  # 35 numbers of at most 24 characters, and their separators
+MAX_RUN_ROWS = RECORDING_SAMPLES * 5 // 4  # data rows: a full recording and a quarter more
+MAX_RUN_BYTES = (
+    MAX_RUN_ROWS * WIDEST_ROW_BYTES
+)  # [bytes] of CSV text after decompression: that many widest rows
 REQUIRED = (SAMPLE_COLUMNS[SAMPLE_T],) + SAMPLE_COLUMNS[SAMPLE_Q]  # t, d1 .. k3
 RATES = SAMPLE_COLUMNS[SAMPLE_QD]  # d1_dot .. k3_dot
 INPUTS = SAMPLE_COLUMNS[SAMPLE_TAU]  # tau1 .. tau6
@@ -44,7 +57,7 @@ class RunFileError(ValueError):
     """A run file that cannot be read; the message names the file, and the line and column at fault."""
 
 
-def _text(data: bytes, name: str) -> str:
+def _text(data: bytes, name: str) -> bytes:
     if data[:2] == b"\x1f\x8b":
         try:
             with gzip.GzipFile(fileobj=io.BytesIO(data)) as gz:
@@ -53,10 +66,35 @@ def _text(data: bytes, name: str) -> str:
             raise RunFileError(f"{name}: not a readable gzip file ({exc})") from None
     if len(data) > MAX_RUN_BYTES:
         raise RunFileError(f"{name}: larger than {MAX_RUN_BYTES // 2**20} MB of CSV (the limit)")
+    return data
+
+
+def _decoded(data: bytes, name: str) -> str:
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise RunFileError(f"{name}: not UTF-8 text (byte {exc.start})") from None
+
+
+def _fast_table(data: bytes, wanted: list[str], min_length: float) -> np.ndarray | None:
+    """The ``wanted`` columns of a well-formed file as an (n, len(wanted)) array, or None if any check
+    the row-by-row reader makes could fail (that reader then says where)."""
+    try:
+        table = pacsv.read_csv(
+            pa.py_buffer(data),
+            convert_options=pacsv.ConvertOptions(
+                include_columns=wanted, column_types=dict.fromkeys(wanted, pa.float64())
+            ),
+        )
+    except (pa.ArrowException, ValueError, KeyError):
+        return None
+    if table.num_rows < 2 or table.num_rows > MAX_RUN_ROWS or any(c.null_count for c in table.columns):
+        return None
+    values = np.column_stack([table.column(c).to_numpy() for c in wanted])
+    t = values[:, 0]
+    if not (np.isfinite(values).all() and (np.diff(t) > 0).all() and (values[:, 1:4] > min_length).all()):
+        return None
+    return values
 
 
 def read_run(data: bytes, name: str, params: ArmParams | None = None) -> Trajectory:
@@ -65,9 +103,10 @@ def read_run(data: bytes, name: str, params: ArmParams | None = None) -> Traject
     ``name`` only labels the messages. Raises `RunFileError` (see the module).
     """
     params = ArmParams() if params is None else params
-    rows = csv.reader(io.StringIO(_text(data, name), newline=""))
+    data = _text(data, name)
+    text = _decoded(data, name)  # every byte must be UTF-8, whichever reader reads the numbers
     try:
-        header = [h.strip() for h in next(rows)]
+        header = [h.strip() for h in next(csv.reader(io.StringIO(text.split("\n", 1)[0], newline="")))]
     except StopIteration:
         raise RunFileError(
             f"{name}: empty file (a header with t, d1, d2, d3, k1, k2, k3 is needed)"
@@ -83,6 +122,26 @@ def read_run(data: bytes, name: str, params: ArmParams | None = None) -> Traject
     has_rates = all(c in header for c in RATES)
     has_tau = all(c in header for c in INPUTS)
     wanted += list(RATES) * has_rates + list(INPUTS) * has_tau
+    fast = None if data[:3] == b"\xef\xbb\xbf" else _fast_table(data, wanted, params.min_length)
+    if fast is None:
+        rows = csv.reader(io.StringIO(text, newline=""))
+        next(rows)  # the header, read above
+        table = _checked_rows(rows, header, wanted, name, params.min_length)
+    else:
+        table = fast
+
+    def column_block(names: tuple[str, ...]) -> np.ndarray:
+        return table[:, [wanted.index(c) for c in names]]  # a new C-ordered array
+
+    t, q = column_block(REQUIRED[:1])[:, 0], column_block(REQUIRED[1:])
+    qd = column_block(RATES) if has_rates else np.gradient(q, t, axis=0, edge_order=2)
+    tau = column_block(INPUTS) if has_tau else np.zeros_like(q)
+    info = {"source": name, "rates": "from the file" if has_rates else "finite differences of q"}
+    return Trajectory(t=t, q=q, qd=np.ascontiguousarray(qd), tau=tau, params=params, info=info)
+
+
+def _checked_rows(rows, header: list[str], wanted: list[str], name: str, min_length: float) -> np.ndarray:
+    """The row-by-row reader: every check, the first fault named by line and column."""
     index = [header.index(c) for c in wanted]
     values: list[list[float]] = []
     previous_t = -math.inf
@@ -113,27 +172,18 @@ def read_run(data: bytes, name: str, params: ArmParams | None = None) -> Traject
                     f"(previous {previous_t!r} s)"
                 )
             previous_t = numbers[0]
-            j = short_section(numbers[1:4], params.min_length)  # d1, d2, d3 follow t
+            j = short_section(numbers[1:4], min_length)  # d1, d2, d3 follow t
             if j is not None:
                 raise RunFileError(
                     f"{name}: line {line}, column d{j + 1}: {numbers[1 + j]!r} m is not above "
-                    f"min_length = {params.min_length} m"
+                    f"min_length = {min_length} m"
                 )
             values.append(numbers)
     except csv.Error as exc:
         raise RunFileError(f"{name}: line {rows.line_num}: {exc}") from None
     if len(values) < 2:
         raise RunFileError(f"{name}: {len(values)} data row(s); a run needs at least 2")
-    table = np.array(values)
-
-    def column_block(names: tuple[str, ...]) -> np.ndarray:
-        return table[:, [wanted.index(c) for c in names]]  # a new C-ordered array
-
-    t, q = column_block(REQUIRED[:1])[:, 0], column_block(REQUIRED[1:])
-    qd = column_block(RATES) if has_rates else np.gradient(q, t, axis=0, edge_order=2)
-    tau = column_block(INPUTS) if has_tau else np.zeros_like(q)
-    info = {"source": name, "rates": "from the file" if has_rates else "finite differences of q"}
-    return Trajectory(t=t, q=q, qd=np.ascontiguousarray(qd), tau=tau, params=params, info=info)
+    return np.array(values)
 
 
 def sidecar_params(csv_path) -> ArmParams | None:

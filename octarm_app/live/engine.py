@@ -46,6 +46,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from ..core.checks import Diagnostics
+from ..core.limits import RECORDING_SAMPLES
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory
 from .commands import (  # the command classes, re-exported: `engine.SetTau(...)` reads well
@@ -121,7 +122,7 @@ log = logging.getLogger(__name__)
 TICK_SECONDS = 1.0 / 120.0  # [s] wall-clock period of the engine loop while running
 TICK_BUDGET_SECONDS = 0.02  # [s] wall time one tick's integration may take before commands are read
 MAX_LAG_SECONDS = 0.25  # [s] wall-clock lag after which the engine re-synchronises
-RECORDER_CAPACITY = 360_000  # samples: 30 min at 200 Hz, 101 MB (35 columns: the sample and the controller)
+RECORDER_CAPACITY = RECORDING_SAMPLES  # 30 min at 200 Hz, 101 MB (35 columns: the sample and the controller)
 RTF_WINDOW_SECONDS = 1.0  # [s] wall-clock window of the achieved real-time factor
 MAX_PENDING_COMMANDS = 10_000  # posted but not yet applied; more is refused (a flood from a client)
 
