@@ -93,7 +93,7 @@ class ControlPanel:
         snap = engine.snapshot()
         firewall.install(server, self._on_refused)
 
-        with gui.add_folder("Run"):
+        with gui.add_folder("Run") as self.run_folder:
             self.status = gui.add_markdown("")
             self.run_buttons = gui.add_button_group("Simulation", RUN_BUTTONS)
             self.run_buttons.on_click(self._guarded(self._on_run_button))

@@ -43,6 +43,14 @@ from .file_server import FileServer
 from .readouts import format_control, format_readouts, format_status
 from .runs import RunsPanel
 from .scene import SECTION_COLORS, ArmScene
+from .startup import (
+    InputHold,
+    StartupPanel,
+    compile_the_rest,
+    in_background,
+    input_handles,
+    warm_up_in_background,
+)
 from .target import PATH_SECONDS, TargetControl
 
 log = logging.getLogger(__name__)
@@ -52,7 +60,6 @@ PLOT_PERIOD = 1.0 / 10.0  # [s] plot refreshes
 READOUT_PERIOD = 0.25  # [s] readout refreshes
 PLOT_WINDOW_SECONDS = 10.0  # [s] of simulated time shown in the plots
 PLOT_POINTS = 500  # points per series sent to the plots
-COMPILE_NOTICE_AFTER = 2.0  # [s] of warm-up before "compiling..." is printed (a cache load takes < 1 s)
 ERROR_NOTICE_SECONDS = 10.0  # [s] between two notices to the browsers about publisher errors
 OVERLAID = ("lengths", "curvatures")  # plots that also show a loaded run's values
 # Columns of q (and of tau, which acts on them): the sections' lengths, then their curvatures.
@@ -89,7 +96,6 @@ class ArmApp:
         self.engine = engine
         server.gui.configure_theme(show_share_button=False, control_width="medium")
         snap = engine.snapshot()
-        self.scene = ArmScene(server, snap.q, snap.params.radius)
         self.controls = ControlPanel(server, engine, presets, files)
         self.target = TargetControl(server, self.controls.post_from, self.controls.notify)
         self.runs = RunsPanel(server, engine, self.controls.post_from, self.controls.notify)
@@ -130,7 +136,14 @@ class ArmApp:
         self._failure_seq = snap.failure_seq
         self._notice_seq = snap.notice_seq
         self._last_error_notice = -math.inf
+        # The scene last: it is the one part of the page that runs kernels (the backbone's), so the
+        # folders are there first on a first start, which compiles them.
+        self.scene = ArmScene(server, snap.q, snap.params.radius)
         server.on_client_connect(self._on_connect)
+
+    def hold(self) -> InputHold:
+        """Disable every input until the returned hold is released (the engine is not live yet)."""
+        return InputHold(input_handles(self.controls, self.controls.downloads, self.runs))
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         snap = self.engine.snapshot()
@@ -234,65 +247,6 @@ def app_presets(start: Preset) -> dict[str, Preset]:
     return presets
 
 
-class _StartupPanel:
-    """What the page shows while the kernels compile or load: a progress bar and the elapsed time."""
-
-    def __init__(self, server: viser.ViserServer):
-        self._started = time.monotonic()
-        self._what = "loading the Numba kernels"
-        with server.gui.add_folder("Starting") as self.folder:
-            self.text = server.gui.add_markdown(self._message())
-            self.bar = server.gui.add_progress_bar(0.0, animated=True)
-
-    def _message(self) -> str:
-        seconds = time.monotonic() - self._started
-        hint = (
-            " (a first start compiles them, later starts load the cache)"
-            if seconds > COMPILE_NOTICE_AFTER
-            else ""
-        )
-        return f"**Starting the simulation**: {self._what}{hint}... {seconds:.0f} s"
-
-    def progress(self, fraction: float, what: str) -> None:
-        self._what = f"compiling: {what}" if fraction < 1.0 else "ready"
-        self.bar.value = 100.0 * fraction
-        self.text.content = self._message()
-
-    def tick(self) -> None:
-        self.text.content = self._message()
-
-    def remove(self) -> None:
-        self.folder.remove()
-
-
-def _warm_up_in_background(panel: _StartupPanel, stop: threading.Event, controllers: bool) -> float | None:
-    """Compile or load the kernels in a thread while the page shows progress; seconds, or None if stopped."""
-    start = time.monotonic()
-    done = threading.Event()
-    failure: list[BaseException] = []
-
-    def run() -> None:
-        try:
-            eng.warm_up(progress=panel.progress, controllers=controllers)
-        except BaseException as exc:  # re-raised in the serving thread
-            failure.append(exc)
-        finally:
-            done.set()
-
-    threading.Thread(target=run, name="octarm-warm-up", daemon=True).start()
-    printed = False
-    while not done.wait(0.5):
-        if stop.is_set():
-            return None
-        panel.tick()
-        if not printed and time.monotonic() - start > COMPILE_NOTICE_AFTER:
-            print("compiling Numba kernels (first start only; later starts load the cache)...", flush=True)
-            printed = True
-    if failure:
-        raise failure[0]
-    return time.monotonic() - start
-
-
 def start_file_server(host: str, app_port: int, port: int | None) -> FileServer:
     """The downloads' HTTP server on ``port``, or (None) on the app's port + 1 if free, else any free one."""
     if port is not None:
@@ -340,10 +294,13 @@ def serve(
         )
     server = viser.ViserServer(host=host, port=port, verbose=False)
     stop = stop or threading.Event()
-    previous_sigterm = None
+    previous_handlers = {}
     if threading.current_thread() is threading.main_thread():
-        # `docker stop` and service managers send SIGTERM: shut down as cleanly as on Ctrl-C.
-        previous_sigterm = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+        # Ctrl-C, and SIGTERM from `docker stop` or a service manager, end the serving loop below: a
+        # KeyboardInterrupt raised wherever the main thread happens to be (an import a first start's
+        # compile triggers, say) could not be relied on to unwind cleanly.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous_handlers[sig] = signal.signal(sig, lambda signum, frame: stop.set())
     engine = None
     files = None
     try:
@@ -356,20 +313,23 @@ def serve(
             f"open {url}  (Ctrl-C to stop; downloads on port {files.port})",
             flush=True,
         )
-        panel = _StartupPanel(server)
+        # The whole page at once, before any kernel of the simulation runs (a first start compiles them).
+        engine = eng.SimEngine(loaded, deferred=True)
+        built = in_background(lambda: ArmApp(server, engine, app_presets(loaded), files), stop)
+        if built is None:
+            return
+        app = built[0]
+        held = app.hold()
+        panel = StartupPanel(server, app.controls.run_folder, app.controls.status)
         # The closed loop compiles after the arm is live, unless the preset starts with it.
         with_controllers = loaded.controller is not None
-        seconds = _warm_up_in_background(panel, stop, with_controllers)
+        seconds = warm_up_in_background(panel, stop, with_controllers)
         if seconds is None:
             return
         panel.remove()
-        engine = eng.SimEngine(loaded)
-        app = ArmApp(server, engine, app_presets(loaded), files)
         engine.start()
-        if not with_controllers:
-            threading.Thread(
-                target=eng.warm_up_controllers, name="octarm-warm-up-controllers", daemon=True
-            ).start()
+        held.release()
+        compile_the_rest(controllers=not with_controllers)
         if not paused:
             engine.post(eng.Play())
         print(
@@ -387,6 +347,6 @@ def serve(
         if files is not None:
             files.stop()
         server.stop()
-        if previous_sigterm is not None:
-            signal.signal(signal.SIGTERM, previous_sigterm)
+        for sig, handler in previous_handlers.items():
+            signal.signal(sig, handler)
         print("octarm_app: stopped", flush=True)

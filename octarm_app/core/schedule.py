@@ -184,7 +184,7 @@ class Schedule:
     def __call__(self, t: float) -> np.ndarray:
         """tau(t), shape (6,)."""
         tau = np.empty(6)
-        ki.tau_at(float(t), self._table, tau)
+        ki.tau_at(float(t), self._table, tau, False)
         return tau
 
     def to_dict(self) -> dict:

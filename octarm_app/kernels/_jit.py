@@ -49,5 +49,8 @@ from numba import njit
 
 # The options are spelled out in both calls: numba's type annotations of njit match keywords only.
 kernel = njit(cache=True, nogil=True)
+# A kernel whose body Numba copies into each kernel that calls it, instead of compiling it as a function
+# of its own that LLVM then inlines and optimises again in every caller (a first start's compile time).
+inlined_kernel = njit(cache=True, nogil=True, inline="always")
 # A kernel whose ``prange`` loops run on Numba's thread pool (`kernels.batch`, the sweeps).
 parallel_kernel = njit(cache=True, nogil=True, parallel=True)

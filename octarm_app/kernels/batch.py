@@ -87,7 +87,7 @@ def dp54_summary(
     if stride > 0:
         for j in range(N_STATE):
             traj_y[0, j] = y0[j]
-        tau_at(t_out[0], table, traj_tau[0])
+        tau_at(t_out[0], table, traj_tau[0], bool(False))
     row[ROW_MIN_LENGTH] = min_len
     row[ROW_MIN_INDEX] = 0
     row[ROW_STEPS] = row[ROW_REJECTED] = row[ROW_RHS] = 0.0
@@ -111,7 +111,7 @@ def dp54_summary(
                 m = i_out // stride
                 for j in range(N_STATE):
                     traj_y[m, j] = dp54_interpolate(y_prev, dense, theta, j)
-                tau_at(t_out[i_out], table, traj_tau[m])
+                tau_at(t_out[i_out], table, traj_tau[m], bool(False))
             i_out += 1
         if i_out > first:  # the last sample of this step, whole
             theta = (t_out[i_out - 1] - clock[CLOCK_T_PREV]) / clock[CLOCK_STEP_TAKEN]

@@ -434,7 +434,8 @@ def controlled_advance(
     piece_stats = np.zeros(3, dtype=np.int64)
     tau = np.empty(N_DOF)
     y = y0.copy()
-    out_y[0, :] = y
+    for j in range(N_STATE):  # a loop, not a slice (kernels/integrators.py, module docstring)
+        out_y[0, j] = y[j]
     stats[0] = stats[1] = stats[2] = 0
     last[0] = t_grid[0]
     for j in range(N_STATE):

@@ -1,5 +1,14 @@
 """Numba integrator loops: fixed-step RK4 and adaptive Dormand-Prince 5(4).
 
+Every call passes the flag ``left`` of `tau_at` and `state_rate` as
+``bool(...)``, never a bare ``True`` or ``False``: Numba compiles a separate
+copy of a kernel for each literal value it is called with, and each copy of
+`state_rate` holds the whole dynamics (`arm.arm_terms` inlined), so literal
+flags cost a first start three compiles of it instead of one. Rows are
+copied with loops rather than slice assignments (``out[i, :] = y``), whose
+shape check brings in Numba's error-message formatting: seconds of compile
+for a kernel that never raises.
+
 The state is y = [q, q'] (12 entries). The inputs tau(t) come from a schedule
 table (`octarm_app.core.schedule.Schedule.table`), evaluated by `tau_at`, so a
 whole trajectory runs without returning to Python. Each loop stops at the
@@ -20,7 +29,7 @@ import math
 
 import numpy as np
 
-from ._jit import kernel
+from ._jit import inlined_kernel, kernel
 from .arm import forward_dynamics_into
 from .layout import (
     COL_AMPLITUDE,
@@ -49,7 +58,7 @@ from .layout import (
 
 
 @kernel
-def tau_at(t, table, tau, left=False):
+def tau_at(t, table, tau, left):
     """Fill tau (6) with the inputs at time t [s]: each segment acts on [start, end).
 
     With ``left`` the limit from the left is taken instead (windows (start, end]):
@@ -120,24 +129,25 @@ def rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau):
     y = y0.copy()
     ytmp = np.empty(N_STATE)
     status = state_status(y, pvec)
-    out_y[0, :] = y
-    tau_at(t_grid[0], table, out_tau[0])
+    for j in range(N_STATE):  # a loop, not a slice: see the module docstring
+        out_y[0, j] = y[j]
+    tau_at(t_grid[0], table, out_tau[0], bool(False))
     if status != STATUS_OK:
         return 1, status
     n_steps = t_grid.shape[0] - 1
     for n in range(n_steps):
         t = t_grid[n]
         dt = t_grid[n + 1] - t
-        ok = state_rate(t, y, pvec, table, False, tau, k1, M, bias, G, rhs)
+        ok = state_rate(t, y, pvec, table, bool(False), tau, k1, M, bias, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k1[j]
-        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, False, tau, k2, M, bias, G, rhs)
+        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, bool(False), tau, k2, M, bias, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + 0.5 * dt * k2[j]
-        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, False, tau, k3, M, bias, G, rhs)
+        ok &= state_rate(t + 0.5 * dt, ytmp, pvec, table, bool(False), tau, k3, M, bias, G, rhs)
         for j in range(N_STATE):
             ytmp[j] = y[j] + dt * k3[j]
-        ok &= state_rate(t_grid[n + 1], ytmp, pvec, table, True, tau, k4, M, bias, G, rhs)
+        ok &= state_rate(t_grid[n + 1], ytmp, pvec, table, bool(True), tau, k4, M, bias, G, rhs)
         if not ok:
             return n + 1, STATUS_NOT_SPD
         for j in range(N_STATE):
@@ -145,8 +155,9 @@ def rk4_integrate(y0, t_grid, pvec, table, out_y, out_tau):
         status = state_status(y, pvec)
         if status != STATUS_OK:
             return n + 1, status
-        out_y[n + 1, :] = y
-        tau_at(t_grid[n + 1], table, out_tau[n + 1])
+        for j in range(N_STATE):
+            out_y[n + 1, j] = y[j]
+        tau_at(t_grid[n + 1], table, out_tau[n + 1], bool(False))
     return n_steps + 1, STATUS_OK
 
 
@@ -290,7 +301,7 @@ def dp54_walk():
     )
 
 
-@kernel
+@inlined_kernel
 def dp54_begin(t, y0, breaks, pvec, table, step, walk):
     """Start the walk at (t [s], y0) with a first trial step [s]; STATUS_OK or why y0 cannot start."""
     clock, counts, y, _, _, k, _, tau, M, bias, G, rhs = walk
@@ -304,7 +315,7 @@ def dp54_begin(t, y0, breaks, pvec, table, step, walk):
     status = state_status(y, pvec)
     if status != STATUS_OK:
         return status
-    if not state_rate(t, y, pvec, table, False, tau, k[0], M, bias, G, rhs):
+    if not state_rate(t, y, pvec, table, bool(False), tau, k[0], M, bias, G, rhs):
         return STATUS_NOT_SPD
     counts[COUNT_RHS] = 1
     i_break = 0
@@ -366,7 +377,7 @@ def dp54_step(t_final, breaks, pvec, table, rtol, atol, h_min, max_steps, walk):
             while i_break < breaks.shape[0] and breaks[i_break] <= t_new:
                 i_break += 1
             counts[COUNT_BREAK] = i_break
-            state_rate(t_new, y, pvec, table, False, tau, k[0], M, bias, G, rhs)  # the input jumps here
+            state_rate(t_new, y, pvec, table, bool(False), tau, k[0], M, bias, G, rhs)  # the input jumps here
             counts[COUNT_RHS] += 1
         factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**-0.2)
         # A step shortened to land on a break says nothing about the next one.
@@ -374,15 +385,16 @@ def dp54_step(t_final, breaks, pvec, table, rtol, atol, h_min, max_steps, walk):
         return STATUS_OK
 
 
-@kernel
+@inlined_kernel
 def dp54_start(y0, t_out, breaks, pvec, table, h_init, out_y, out_tau, walk):
     """Write sample 0 (y0 and the inputs at t_out[0]) and start the walk there (`dp54_begin`)."""
-    out_y[0, :] = y0
-    tau_at(t_out[0], table, out_tau[0])
+    for j in range(N_STATE):
+        out_y[0, j] = y0[j]
+    tau_at(t_out[0], table, out_tau[0], bool(False))
     return dp54_begin(t_out[0], y0, breaks, pvec, table, h_init, walk)
 
 
-@kernel
+@inlined_kernel
 def dp54_samples(
     t_out, i_out, i_end, breaks, pvec, table, rtol, atol, h_min, max_steps, out_y, out_tau, walk
 ):
@@ -401,7 +413,7 @@ def dp54_samples(
             theta = (t_out[i_out] - clock[CLOCK_T_PREV]) / clock[CLOCK_STEP_TAKEN]
             for j in range(N_STATE):
                 out_y[i_out, j] = dp54_interpolate(y_prev, dense, theta, j)
-            tau_at(t_out[i_out], table, out_tau[i_out])
+            tau_at(t_out[i_out], table, out_tau[i_out], bool(False))
             i_out += 1
         if i_out >= i_end:
             return i_out, STATUS_OK

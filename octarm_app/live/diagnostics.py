@@ -17,6 +17,10 @@ from .state import LiveState
 
 DIAGNOSTICS_SECONDS = 0.2  # [s] wall-clock period of det M, skew residual, energies
 
+# Set while a first start compiles the diagnostics' kernels after the arm went live (`warmup`): meanwhile
+# the engine shows none rather than stall physics for the compile.
+DIAGNOSTICS_COMPILING = threading.Event()
+
 
 class DiagnosticsClock:
     """When the diagnostics were last computed; `update` computes them when they are due."""
@@ -24,9 +28,17 @@ class DiagnosticsClock:
     def __init__(self) -> None:
         self._last = -math.inf  # [s] monotonic time of the last computation
 
-    def update(self, state: LiveState, lock: threading.RLock, force: bool = False) -> None:
-        """Compute the diagnostics of the state now if `DIAGNOSTICS_SECONDS` have passed (or ``force``)."""
+    def update(
+        self, state: LiveState, lock: threading.RLock, force: bool = False, wait: bool = False
+    ) -> None:
+        """Compute the diagnostics of the state now if `DIAGNOSTICS_SECONDS` have passed (or ``force``).
+
+        While `DIAGNOSTICS_COMPILING` is set nothing is computed (the engine thread must not wait for
+        the compile), unless ``wait``: then the call waits for it (an engine built outside the app).
+        """
         now = time.monotonic()
+        if DIAGNOSTICS_COMPILING.is_set() and not wait:
+            return
         if not force and now - self._last < DIAGNOSTICS_SECONDS:
             return
         self._last = now

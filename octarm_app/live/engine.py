@@ -77,7 +77,7 @@ from .recorder import Recorder
 from .snapshot import Snapshot, snapshot_of
 from .state import MAX_EVENTS, PHYSICS_DT, RECORD_EVERY, LiveState, input_source_for
 from .stepper import LIVE_ATOL, LIVE_RTOL, MAX_STEPS_PER_TICK, Stepper
-from .warmup import warm_up, warm_up_controllers
+from .warmup import warm_up, warm_up_controllers, warm_up_diagnostics
 
 __all__ = [
     "CONTROLLERS_COMPILING",
@@ -97,6 +97,7 @@ __all__ = [
     "input_source_for",
     "warm_up",
     "warm_up_controllers",
+    "warm_up_diagnostics",
 ]
 __all__ += [  # the command classes (`commands.__all__`), re-exported
     "Command",
@@ -130,7 +131,9 @@ MAX_PENDING_COMMANDS = 10_000  # posted but not yet applied; more is refused (a 
 class SimEngine:
     """One live simulation, shared by every viewer. Start with `start`, stop with `stop`."""
 
-    def __init__(self, preset: Preset, recorder_capacity: int = RECORDER_CAPACITY):
+    def __init__(self, preset: Preset, recorder_capacity: int = RECORDER_CAPACITY, *, deferred: bool = False):
+        """``deferred``: build without running any kernel (the app draws its page from it while a first
+        start compiles them); `start` then records the first sample and computes the diagnostics."""
         # Re-entrant: a command applied under the lock refreshes the diagnostics, which take it too.
         self._lock = threading.RLock()
         self._applied = threading.Condition(self._lock)
@@ -142,17 +145,24 @@ class SimEngine:
         self._applied_seq = 0
         self.last_command_latency = math.nan  # [s] post -> apply, for benchmarks
         self._pacer = Pacer(PHYSICS_DT, MAX_LAG_SECONDS, MAX_STEPS_PER_TICK, RTF_WINDOW_SECONDS)
-        self._state = LiveState(preset, Recorder(recorder_capacity))
+        self._state = LiveState(preset, Recorder(recorder_capacity), record_now=not deferred)
+        self._deferred = deferred
         self._stepper = Stepper()
         self._diagnostics = DiagnosticsClock()
         self._dispatcher = Dispatcher(self._state, self._pacer, self._diagnostics, self._lock)
-        self._update_diagnostics(force=True)
+        if not deferred:
+            self._diagnostics.update(self._state, self._lock, force=True, wait=True)
 
     # ---- public API (any thread) -------------------------------------------------
 
     def start(self) -> None:
         if self._thread is not None:
             raise RuntimeError("engine already started")
+        if self._deferred:
+            with self._lock:
+                if len(self._state.recorder) == 0:
+                    self._state.record_initial()
+            self._update_diagnostics(force=True)  # none while the app still compiles them
         self._thread = threading.Thread(target=self._run, name="octarm-engine", daemon=True)
         self._thread.start()
 

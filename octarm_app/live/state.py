@@ -44,7 +44,7 @@ def input_source_for(preset: Preset) -> str:
 class LiveState:
     """One live simulation's state, at ``preset``'s initial state to begin with."""
 
-    def __init__(self, preset: Preset, recorder: Recorder) -> None:
+    def __init__(self, preset: Preset, recorder: Recorder, record_now: bool = True) -> None:
         self.recorder = recorder
         self.running = False
         self.speed = 1.0  # paced speed factor (math.inf: unpaced)
@@ -55,14 +55,14 @@ class LiveState:
         self.notice_command = 0  # sequence number of the command the notice is about
         self.diagnostics: Diagnostics | None = None
         self.preset_seq = 0  # increments on every preset loaded
-        self.load(preset)
+        self.load(preset, record_now)
 
     @property
     def t(self) -> float:
         """[s] simulated time since the last reset."""
         return self.step * PHYSICS_DT if self.partial_t is None else self.partial_t
 
-    def load(self, preset: Preset) -> None:
+    def load(self, preset: Preset, record_now: bool = True) -> None:
         """Take ``preset``'s arm, inputs and controller, and reset to its initial state."""
         self.preset = preset
         self.params: ArmParams = preset.params  # in force now
@@ -72,10 +72,13 @@ class LiveState:
         self.tau_inputs = tau_inputs(preset.torque_limits, self.tau_sliders)  # the sliders' ranges
         self.preset_seq += 1
         self.control = LiveControl(self.control_vector)
-        self.reset()
+        self.reset(record_now)
 
-    def reset(self) -> None:
-        """Back to the preset's initial state with the parameters now in force; a new recording."""
+    def reset(self, record_now: bool = True) -> None:
+        """Back to the preset's initial state with the parameters now in force; a new recording.
+
+        ``record_now=False`` leaves the recording empty until `record_initial` (no kernel runs).
+        """
         preset = self.preset
         self.y = np.concatenate([preset.q0, preset.qd0]).astype(float)
         self.control.reset(preset.controller, self.tau_sliders)
@@ -88,7 +91,12 @@ class LiveState:
         self.step_size = np.array([PHYSICS_DT])  # [s] the integrator's, carried from tick to tick
         self.steps_accepted = 0
         self.steps_rejected = 0
-        self.record(np.array([0.0]), self.y[None, :], self.current_tau()[None, :], None)
+        if record_now:
+            self.record_initial()
+
+    def record_initial(self) -> None:
+        """Record the state at the reset, the recording's first sample."""
+        self.record(np.array([self.t]), self.y[None, :], self.current_tau()[None, :], None)
 
     def control_vector(self, controller: Controller) -> np.ndarray:
         """The kernel's vector: posture the preset's initial pose, torque limits the preset's."""

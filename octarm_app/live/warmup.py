@@ -10,14 +10,19 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba.core import event
 
+from ..core.checks import diagnostics_at
 from ..core.model import backbone, section_samples
 from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..core.schedule import Schedule
 from .commands import SetInputSource, SetTarget, Step
+from .diagnostics import DIAGNOSTICS_COMPILING
 from .dispatch import CONTROLLERS_COMPILING
 from .state import PHYSICS_DT
+
+EXPECTED_COMPILES = 43  # functions a cold `warm_up(controllers=False, diagnostics=False)` compiles (measured)
 
 if TYPE_CHECKING:
     from .engine import SimEngine
@@ -35,36 +40,107 @@ def _warm_up_engine() -> SimEngine:
     return SimEngine(preset, recorder_capacity=16)
 
 
-def warm_up(progress=None, controllers: bool = True) -> None:
+def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True) -> None:
     """Compile (or load from Numba's cache) what the engine and the app call.
 
     Runs one short tick of a real engine (schedule and slider inputs, a
     parameter change, the diagnostics) and draws one backbone, so the list of
     kernels cannot drift from what the live app uses. ``progress(fraction,
-    what)`` is called between the stages. With ``controllers=False`` the
-    closed loop is left to `warm_up_controllers` (the app runs it once the arm
-    is live).
+    what)`` is called as the kernels compile (`CompileProgress`). With
+    ``controllers=False`` the closed loop is left to `warm_up_controllers`, and
+    with ``diagnostics=False`` the readouts' checks to `warm_up_diagnostics`
+    (the app runs both once the arm is live; until then `DIAGNOSTICS_COMPILING`
+    is set, and engines show no diagnostics rather than compile them).
+    """
+    if not diagnostics:
+        DIAGNOSTICS_COMPILING.set()
+    with CompileProgress(progress, EXPECTED_COMPILES if not (controllers or diagnostics) else None) as say:
+        say("drawing")
+        backbone(np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]), 8)
+        section_samples(np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]), 4)
+        say("engine")
+        engine = _warm_up_engine()
+        say("integrator")
+        engine._apply(Step(2 * PHYSICS_DT))
+        engine._apply(SetInputSource("schedule"))
+        engine._apply(Step(2 * PHYSICS_DT))
+        if controllers:
+            say("controllers")
+            _run_a_controller(engine)
+        if diagnostics:
+            say("diagnostics")
+            _diagnostics_of(engine)
+
+
+def _diagnostics_of(engine: SimEngine) -> None:
+    state = engine._state
+    qd = np.where(state.y[6:] == 0.0, 0.1, state.y[6:])  # q' != 0: the skew check's complex-step kernels too
+    diagnostics_at(state.y[:6], qd, state.params)
+
+
+def warm_up_diagnostics() -> None:
+    """Compile (or load) the readouts' checks (det M, the skew residual); the engine skips them while
+    `DIAGNOSTICS_COMPILING` is set and computes them again when this ends."""
+    try:
+        diagnostics_at(np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]), np.full(6, 0.1), ArmParams())
+    finally:
+        DIAGNOSTICS_COMPILING.clear()
+
+
+class CompileProgress:
+    """Reports a warm-up's progress as Numba compiles: ``progress(fraction, what)``.
+
+    The fraction is the number of functions compiled so far over the number a
+    cold warm-up compiles (``expected``, `EXPECTED_COMPILES` for the live arm;
+    None: by stage only), so the bar moves with the work actually done and
+    never reaches 1 before the end; ``what`` names the stage and the function
+    being compiled. A warm start compiles nothing and goes straight to 1.
     """
 
-    def say(fraction: float, what: str) -> None:
-        if progress is not None:
-            progress(fraction, what)
+    def __init__(self, progress, expected: int | None) -> None:
+        self._progress = progress
+        self._expected = expected
+        self._stage = ""
+        self._done = 0
+        self._listener = None
 
-    say(0.0, "integrator")
-    engine = _warm_up_engine()
-    say(0.5, "engine tick")
-    engine._apply(Step(2 * PHYSICS_DT))
-    engine._apply(SetInputSource("schedule"))
-    engine._apply(Step(2 * PHYSICS_DT))
-    if controllers:
-        say(0.6, "controllers")
-        _run_a_controller(engine)
-    engine._update_diagnostics(force=True)  # with q' != 0: the skew check's complex-step kernels too
-    say(0.8, "drawing")
-    q = engine.snapshot().q
-    backbone(q, 8)
-    section_samples(q, 4)
-    say(1.0, "ready")
+    def __enter__(self):
+        if self._progress is not None:
+            self._listener = _CompileListener(self._compiled)
+            event.register("numba:compile", self._listener)
+            self._progress(0.0, "starting")
+        return self._say
+
+    def __exit__(self, *exc) -> None:
+        if self._listener is not None:
+            event.unregister("numba:compile", self._listener)
+            if exc[0] is None:
+                self._progress(1.0, "ready")
+
+    def _say(self, stage: str) -> None:
+        self._stage = stage
+        self._report("")
+
+    def _compiled(self, name: str) -> None:
+        self._done += 1
+        self._report(name)
+
+    def _report(self, name: str) -> None:
+        if self._progress is None:
+            return
+        fraction = 0.0 if not self._expected else min(self._done / self._expected, 0.99)
+        self._progress(fraction, f"{self._stage}: {name}" if name else self._stage)
+
+
+class _CompileListener(event.Listener):
+    def __init__(self, compiled) -> None:
+        self._compiled = compiled
+
+    def on_start(self, ev) -> None:
+        pass
+
+    def on_end(self, ev) -> None:
+        self._compiled(ev.data["dispatcher"].py_func.__name__)
 
 
 def _run_a_controller(engine: SimEngine) -> None:

@@ -94,7 +94,7 @@ def run_scipy(
             if status != layout.STATUS_OK:
                 return written, status
             out_y[sel[j]] = yj
-            ki.tau_at(t_grid[sel[j]], schedule_table, out_tau[sel[j]])
+            ki.tau_at(t_grid[sel[j]], schedule_table, out_tau[sel[j]], False)
             written = sel[j] + 1
         if sol.status == 1:  # a length event fired
             return written, layout.STATUS_MIN_LENGTH
