@@ -1,5 +1,5 @@
 """The package's imports run one way, folder by folder: kernels -> core -> sim -> io -> sweeps -> live -> app
--> cli.
+-> envs -> cli.
 
 Read from the source with `ast` (nothing is imported): every import of a
 module of the package must point to a layer at or below its own, the runtime
@@ -24,6 +24,7 @@ LAYERS = (
     ("sweeps", ("octarm_app.sweeps",)),
     ("live", ("octarm_app.live",)),
     ("app", ("octarm_app.app",)),
+    ("envs", ("octarm_app.envs",)),  # Gymnasium environments; their browser view is the app's scene
     ("cli", ("octarm_app.cli", "octarm_app.__main__")),
     ("package", ("octarm_app",)),  # the root's public API may gather from every layer
 )
