@@ -78,14 +78,21 @@ def test_same_seed_and_actions_give_the_same_bits(env_cls):
     assert not _equal(other[15:17], runs[0][0][15:17])  # another seed, another target
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_vector_env_equals_gymnasiums_sync_vector_env_of_the_single_env_bit_for_bit(env_id):
-    """Native vector env = SyncVectorEnv (Gymnasium's NEXT_STEP autoreset) over single envs, with episodes
-    ending inside the run (truncation) and observation noise (the random generators' order)."""
+@pytest.mark.parametrize(
+    ("env_id", "mode"),
+    [(IDS[0], AutoresetMode.NEXT_STEP), (IDS[1], AutoresetMode.NEXT_STEP), (IDS[0], AutoresetMode.SAME_STEP)],
+)
+def test_vector_env_equals_gymnasiums_sync_vector_env_of_the_single_env_bit_for_bit(env_id, mode):
+    """Native vector env = SyncVectorEnv (Gymnasium's autoreset) over single envs, with episodes ending
+    inside the run (truncation) and observation noise (the random generators' order)."""
     n, options = 4, {"episode_steps": 7, "obs_noise": 1e-4}
-    native = gymnasium.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **options)
-    sync = SyncVectorEnv([lambda: gymnasium.make(env_id, **options).unwrapped for _ in range(n)])
-    assert native.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    native = gymnasium.make_vec(
+        env_id, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=mode, **options
+    )
+    sync = SyncVectorEnv(
+        [lambda: gymnasium.make(env_id, **options).unwrapped for _ in range(n)], autoreset_mode=mode
+    )
+    assert native.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"] == mode
     got, want = native.reset(seed=3), sync.reset(seed=3)
     assert _equal(got[0], want[0])
     actions = np.random.default_rng(0).uniform(-1, 1, (20, n, 6))
@@ -95,6 +102,10 @@ def test_vector_env_equals_gymnasiums_sync_vector_env_of_the_single_env_bit_for_
             assert _equal(x, y)
         assert _equal(got[4]["tip_error_mm"], want[4]["tip_error_mm"])
         assert _equal(got[4]["saturated"], want[4]["saturated"])
+        if mode == AutoresetMode.SAME_STEP and "final_obs" in want[4]:
+            assert _equal(got[4]["_final_obs"], want[4]["_final_obs"])
+            for x, y in zip(got[4]["final_obs"], want[4]["final_obs"]):
+                assert (x is None and y is None) or _equal(x, y)
     assert native.single_observation_space == sync.single_observation_space
 
 

@@ -43,18 +43,22 @@ class ArmBatch:
         self.steps[i] = 0
         self.targets[i] = draw_target(rng, self.config)
 
-    def advance(self, actions: np.ndarray | None, active: np.ndarray) -> None:
-        """Move the active arms one control period under ``actions`` (n, 6); the others are observed at
-        the start of their episode (their ``restart`` already done)."""
+    def advance(self, actions: np.ndarray | None, modes: np.ndarray) -> None:
+        """Per arm, by ``modes`` (n) (`kernels.rollout.ARM_*`): move it one control period under its row of
+        ``actions`` (n, 6), observe it at the start of its episode (its ``restart`` done), or skip it."""
         c = self.config
         low, high = c.obs_bounds
         # One arm runs on the calling thread: a parallel launch costs more than the arm.
         kernel = rollout.step_arms if self.n == 1 else rollout.step_arms_parallel
         kernel(
-            active, self.y, self.steps, self.targets, self._idle if actions is None else actions,
+            modes, self.y, self.steps, self.targets, self._idle if actions is None else actions,
             c.torque_limits, c.grid, c.control_period, c.pvec, c.weights, low, high, self.obs, self.out,
             self.status,
         )  # fmt: skip
+
+    def modes(self, mode: int) -> np.ndarray:
+        """Every arm in one mode (`kernels.rollout.ARM_*`)."""
+        return np.full(self.n, mode, dtype=np.int64)
 
     def observation(self, i: int, rng: np.random.Generator) -> np.ndarray:
         """A copy of arm i's observation, with the configured noise drawn from rng (none at 0)."""

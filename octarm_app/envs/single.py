@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..kernels import layout
-from ..kernels.rollout import OBS_TARGET
+from ..kernels.rollout import ARM_START, ARM_STEP, OBS_TARGET
 from .batch import ArmBatch, check_actions
 from .config import EnvConfig, Task
 from .picture import ArmPicture
@@ -49,7 +49,6 @@ class ArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.control_period}
         self.observation_space, self.action_space = make_spaces(self.config)
         self._batch = ArmBatch(self.config, 1)
-        self._active = np.ones(1, dtype=np.bool_)
         self._picture: ArmPicture | None = None
         self._view = None
         self._wall_start = 0.0
@@ -57,14 +56,14 @@ class ArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._batch.restart(0, self.np_random)
-        self._batch.advance(None, ~self._active)
+        self._batch.advance(None, self._batch.modes(ARM_START))
         self._wall_start = time.perf_counter()
         if self.render_mode == "human":
             self._show()
         return self._batch.observation(0, self.np_random), self._info()
 
     def step(self, action):
-        self._batch.advance(check_actions(action, 1), self._active)
+        self._batch.advance(check_actions(action, 1), self._batch.modes(ARM_STEP))
         terminated, truncated = self._batch.ended
         obs = self._batch.observation(0, self.np_random)
         if self.render_mode == "human":

@@ -52,6 +52,11 @@ N_OBS_BASE = 17  # q, q', tip (3), target (2); Track adds the target's velocity 
 
 W_TIP, W_EFFORT, W_PENALTY = 0, 1, 2  # the weights vector: [1/m], [1], reward units
 
+# What `step_arms` does with each arm (its ``modes`` entry):
+ARM_START = 0  # observe it at the start of an episode (steps set to 0; its state and target already set)
+ARM_STEP = 1  # move it one control period
+ARM_KEEP = 2  # leave it and its outputs alone
+
 
 @kernel
 def target_at(target, t, out):
@@ -119,10 +124,12 @@ def arm_period(y, action, limits, grid, pvec, table, out_y, out_tau):
 
 @kernel
 def arm_step(
-    active, y, steps, target, action, limits, grid, period, pvec, weights, low, high, obs, out, status_out
+    mode, y, steps, target, action, limits, grid, period, pvec, weights, low, high, obs, out, status_out
 ):
     """One arm's period (`step_arms`); out (3) receives [reward, tip error [m], saturated]."""
-    if not active:
+    if mode == ARM_KEEP:
+        return
+    if mode == ARM_START:
         steps[0] = 0
         out[1] = observe_arm(y, 0.0, target, low, high, obs)
         out[0] = 0.0
@@ -146,12 +153,12 @@ def arm_step(
 
 @kernel
 def step_arms(
-    active, ys, steps, targets, actions, limits, grid, period, pvec, weights, low, high, obs, out, status
+    modes, ys, steps, targets, actions, limits, grid, period, pvec, weights, low, high, obs, out, status
 ):
     """Every arm of a batch by one control period [s], one after the other.
 
-    active (n) bool: an inactive arm is not moved; its episode restarts (steps
-    set to 0) and only its observation is written (the first of a new episode).
+    modes (n) int64: `ARM_STEP` moves the arm; `ARM_START` only writes its
+    observation, the first of an episode (steps set to 0); `ARM_KEEP` skips it.
     ys (n, 12), steps (n) int64, targets (n, N_TARGET), actions (n, 6), obs (n,
     n_obs), out (n, 3): [reward, tip error [m], saturated], status (n) int64
     (`layout.STATUS_*`). limits (6): torque limits [N x3, N m^2 x3]; grid: the
@@ -159,18 +166,18 @@ def step_arms(
     """
     for i in range(ys.shape[0]):
         arm_step(
-            active[i], ys[i], steps[i : i + 1], targets[i], actions[i], limits, grid, period, pvec, weights,
+            modes[i], ys[i], steps[i : i + 1], targets[i], actions[i], limits, grid, period, pvec, weights,
             low, high, obs[i], out[i], status[i : i + 1],
         )  # fmt: skip
 
 
 @parallel_kernel
 def step_arms_parallel(
-    active, ys, steps, targets, actions, limits, grid, period, pvec, weights, low, high, obs, out, status
+    modes, ys, steps, targets, actions, limits, grid, period, pvec, weights, low, high, obs, out, status
 ):
     """`step_arms` with the arms spread over Numba's threads (``numba.set_num_threads``)."""
     for i in prange(ys.shape[0]):
         arm_step(
-            active[i], ys[i], steps[i : i + 1], targets[i], actions[i], limits, grid, period, pvec, weights,
+            modes[i], ys[i], steps[i : i + 1], targets[i], actions[i], limits, grid, period, pvec, weights,
             low, high, obs[i], out[i], status[i : i + 1],
         )  # fmt: skip
