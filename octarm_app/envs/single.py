@@ -49,6 +49,7 @@ class ArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.control_period}
         self.observation_space, self.action_space = make_spaces(self.config)
         self._batch = ArmBatch(self.config, 1)
+        self._start, self._step = self._batch.modes(ARM_START), self._batch.modes(ARM_STEP)
         self._picture: ArmPicture | None = None
         self._view = None
         self._wall_start = 0.0
@@ -56,22 +57,26 @@ class ArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._batch.restart(0, self.np_random)
-        self._batch.advance(None, self._batch.modes(ARM_START))
+        self._batch.advance(None, self._start)
         self._wall_start = time.perf_counter()
         if self.render_mode == "human":
             self._show()
         return self._batch.observation(0, self.np_random), self._info()
 
     def step(self, action):
-        self._batch.advance(check_actions(action, 1), self._batch.modes(ARM_STEP))
-        terminated, truncated = self._batch.ended
+        self._batch.advance(check_actions(action, 1), self._step)
         obs = self._batch.observation(0, self.np_random)
         if self.render_mode == "human":
             self._show()
-        return obs, float(self._batch.out[0, 0]), bool(terminated[0]), bool(truncated[0]), self._info()
+        # The scalar form of `ArmBatch.ended` (this runs once per step: no temporary arrays).
+        terminated = int(self._batch.status[0]) != layout.STATUS_OK
+        truncated = not terminated and int(self._batch.steps[0]) >= self.config.max_steps
+        return obs, float(self._batch.out[0, 0]), terminated, truncated, self._info()
 
     def _info(self) -> dict[str, Any]:
-        info = {k: v[0].item() for k, v in self._batch.infos().items()}
+        """`ArmBatch.infos` of the arm, as Python numbers; ``status`` when the episode terminated."""
+        out = self._batch.out[0]
+        info: dict[str, Any] = {"tip_error_mm": float(1e3 * out[1]), "saturated": bool(out[2] > 0.5)}
         status = int(self._batch.status[0])
         if status != layout.STATUS_OK:
             info["status"] = status  # `octarm_app.kernels.layout.STATUS_*`: why the episode ended
