@@ -32,7 +32,7 @@ class EpisodeView:
 
     @property
     def url(self) -> str:
-        return f"http://127.0.0.1:{self.server.get_port()}"
+        return f"http://{self.server.get_host()}:{self.server.get_port()}"
 
     def draw(self, q: np.ndarray, target_xz: np.ndarray) -> None:
         """The arm at pose q [m x3, 1/m x3], the target at (x, z) [m]."""
