@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING
 
 from ._version import __version__
 from .core.control import Circle, ComputedTorque, Controller, JointPD, TipImpedance
+from .core.equilibrium import Equilibrium, NoEquilibriumError, equilibrium
+from .core.linearization import StateSpace, linearize, static_stiffness
 from .core.model import (
     backbone,
     bias_forces,
@@ -21,6 +23,7 @@ from .core.model import (
     mass_matrix_derivatives,
     tip_pose,
 )
+from .core.modes import Modes, modes
 from .core.params import MIN_SECTION_LENGTH, ArmParams
 from .core.preset import Preset
 from .core.schedule import Schedule, Segment
@@ -54,11 +57,15 @@ __all__ = [
     "Circle",
     "ComputedTorque",
     "Controller",
+    "Equilibrium",
     "JointPD",
+    "Modes",
+    "NoEquilibriumError",
     "Preset",
     "Schedule",
     "Segment",
     "SimulationError",
+    "StateSpace",
     "TipImpedance",
     "Trajectory",
     "__version__",
@@ -66,14 +73,18 @@ __all__ = [
     "bias_forces",
     "coriolis_matrix",
     "energy",
+    "equilibrium",
     "forward_dynamics",
     "generalized_forces",
+    "linearize",
     "load_preset",
     "mass_matrix",
     "mass_matrix_derivatives",
+    "modes",
     "show",
     "simulate",
     "simulate_preset",
+    "static_stiffness",
     "sweep",
     "tip_pose",
     "write_trajectory",
