@@ -5,6 +5,8 @@
     octarm-app presets                                   list the shipped presets
     octarm-app simulate PRESET_OR_PATH -o out.csv [--t-end T] [--dt DT] [--method M]
     octarm-app check PRESET_OR_PATH [--t-end T] [--dt DT] [--method M]
+    octarm-app equilibrium PRESET_OR_PATH                the static pose under the inputs at t = 0
+    octarm-app modes PRESET_OR_PATH                      natural frequencies and shapes about it
     octarm-app verify OUT.csv                            check a CSV against its .json sidecar
     octarm-app render RUN.csv -o RUN.viser [--fps F]     a run as a viser recording (or .html)
     octarm-app sweep SWEEP_OR_PATH -o OUT_DIR [--workers N] [--scheduler ADDRESS] [--method M]
@@ -35,7 +37,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from .._version import __version__
-from . import check, presets, render, serve, simulate, sweep, verify
+from . import check, equilibrium, modes, presets, render, serve, simulate, sweep, verify
 from .common import (
     EXIT_FAIL,
     EXIT_INTERRUPTED,
@@ -61,12 +63,14 @@ __all__ = [
 ]
 
 # The subcommands in the order `--help` lists them; each module adds its parser and runs it.
-SUBCOMMANDS = (serve, presets, simulate, check, verify, render, sweep)
+SUBCOMMANDS = (serve, presets, simulate, check, equilibrium, modes, verify, render, sweep)
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "serve": serve.run,
     "presets": presets.run,
     "simulate": simulate.run,
     "check": check.run,
+    "equilibrium": equilibrium.run,
+    "modes": modes.run,
     "verify": verify.run,
     "render": render.run,
     "sweep": sweep.run,
