@@ -1,4 +1,4 @@
-"""An LQR that holds the arm upright where it would fall over: equilibrium -> linearize -> Riccati -> simulate.
+"""An LQR holds the arm upright where it would fall: equilibrium -> linearize -> Riccati -> simulate.
 
 The default arm's springs are softened in bending and gravity points down
 along the base's axis, so the arm stands straight up, compressed by its weight:
@@ -61,7 +61,7 @@ def closed_loop_poles(params: ArmParams, eq: Equilibrium, gain: np.ndarray) -> n
 
 
 def run(params: ArmParams, eq: Equilibrium, gain: np.ndarray | None, t_end: float) -> Trajectory:
-    """From the upright pose pushed by `PUSH`: closed loop with ``gain``, or open loop (tau_eq held) for None."""
+    """From the upright pose pushed by `PUSH`: closed loop with ``gain``, open loop (tau_eq) for None."""
     tau = eq.tau if gain is None else lqr_controller(eq, gain)
     return simulate(params, eq.q + PUSH, tau=tau, t_end=t_end, dt=1e-3, method="adaptive")
 
@@ -71,7 +71,8 @@ def main() -> None:
     eq = equilibrium(params, np.zeros(6))
     print(f"upright pose q = {np.round(eq.q, 4).tolist()}: {eq.stability}")
     print(f"  K_s eigenvalues {np.round(eq.stiffness_eigenvalues, 4).tolist()}")
-    print(f"  undamped frequencies [Hz] {np.round(modes(params, eq.q).frequencies_hz, 3).tolist()} (nan: falls)")
+    frequencies = np.round(modes(params, eq.q).frequencies_hz, 3).tolist()
+    print(f"  undamped frequencies [Hz] {frequencies} (nan: the direction it falls in)")
     gain = design_lqr(params, eq)
     poles = closed_loop_poles(params, eq, gain)
     print(f"closed-loop poles: slowest real part {poles.real.max():.3f} 1/s")

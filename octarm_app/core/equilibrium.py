@@ -4,7 +4,7 @@ At rest (q' = q'' = 0) the equations of motion reduce to the static balance
 F(q) = K (q - q0) + G(q) = tau, the forces of `model.generalized_forces` at
 q' = 0. The pose is found by `scipy.optimize.least_squares` (trust region,
 with the lengths kept above ``params.min_length``) on the exact Jacobian
-K_s = K + dG/dq, then polished by Newton steps on the same Jacobian.
+K_s = K + dG/dq, with tolerances at rounding level.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ __all__ = ["Equilibrium", "NoEquilibriumError", "equilibrium", "stability_of"]
 
 RESIDUAL_RTOL = 1e-12
 """Largest residual of an equilibrium, relative to max(1, the largest force in the balance [N, N m^2])."""
-NEWTON_STEPS = 4  # polishing steps after the trust-region solve (each cuts the residual to rounding)
 MARGINAL_RTOL = 1e-12  # |eigenvalue of K_s| below this times the largest: marginal, neither sign
 
 
@@ -80,10 +79,6 @@ def _static(q: np.ndarray, tau: np.ndarray, params: ArmParams) -> tuple[np.ndarr
     return spring + jac.gravity - tau, np.diag(stiffness) + jac.d_gravity_dq, scale
 
 
-def _inside(q: np.ndarray, params: ArmParams) -> bool:
-    return bool(np.all(q[:3] > params.min_length))
-
-
 def equilibrium(params: ArmParams, tau, q_guess=None) -> Equilibrium:
     """The static pose q with K (q - q0) + G(q) = tau nearest (for the solver) to ``q_guess``.
 
@@ -137,20 +132,6 @@ def equilibrium(params: ArmParams, tau, q_guess=None) -> Equilibrium:
         )  # fmt: skip
         q = sol.x
         r, Ks, scale = _static(q, tau, params)
-        for _ in range(NEWTON_STEPS):  # the trust region stops at its tolerances; Newton ends at rounding
-            if np.max(np.abs(r)) <= RESIDUAL_RTOL * scale:
-                break
-            try:
-                trial = q - np.linalg.solve(Ks, r)
-            except np.linalg.LinAlgError:
-                break
-            if not _inside(trial, params):
-                break
-            r_trial, Ks_trial, scale_trial = _static(trial, tau, params)
-            evaluations += 1
-            if np.max(np.abs(r_trial)) >= np.max(np.abs(r)):
-                break
-            q, r, Ks, scale = trial, r_trial, Ks_trial, scale_trial
     worst = float(np.max(np.abs(r)))
     if not worst <= RESIDUAL_RTOL * scale:
         raise NoEquilibriumError(
