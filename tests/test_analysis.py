@@ -28,7 +28,11 @@ from octarm_app import (
     simulate,
     static_stiffness,
 )
+from octarm_app.app.readouts import format_frequencies
+from octarm_app.core.checks import diagnostics_at
 from octarm_app.io.presets import preset_dir
+from octarm_app.live.excitation import mode_excitation
+from octarm_app.live.inputs import InvalidCommandError
 
 SPRUNG = dict(
     mass=1.5, radius=0.03, stiffness=(100.0, 120.0, 90.0, 1.0, 0.4, 0.1),
@@ -279,3 +283,53 @@ def test_commands_refuse_bad_input(tmp_path, capsys):
         assert "params.mass" in capsys.readouterr().err
         assert cli.main([command, "--help"]) == 0
         assert capsys.readouterr().out.startswith("usage: octarm-app")
+
+
+# --------------------------------------------------------------------------- the live app
+
+
+def test_excited_mode_swings_in_its_shape_at_its_frequency():
+    """From q_eq + a phi_i at rest, an undamped arm's modal coordinate i is a cos(omega_i t), the rest ~0.
+
+    The shape is checked at the app's amplitude; the motion at 1 % of it, where the linear model holds
+    to ~1e-3 (the app's amplitude, 0.2 rad of bending, shifts the frequency by a few per cent).
+    """
+    preset = load_preset("octarm_interactive")
+    params = preset.params.replace(damping=(0.0,) * 6)
+    tau = preset.schedule(0.0)
+    eq = equilibrium(params, tau)
+    result = modes(params, eq.q)
+    for i in range(3):
+        command = mode_excitation(params, preset.q0, tau, str(i + 1))
+        offset = np.array(command.q) - eq.q
+        assert command.qd == (0.0,) * 6
+        modal = offset @ result.mass_matrix @ result.shapes  # eta_j = phi_j^T M (q - q_eq)
+        assert np.allclose(np.delete(modal, i), 0.0, atol=1e-12 * abs(modal[i]))
+        changes = (np.max(np.abs(offset[:3])) / 0.02, np.max(np.abs(offset[3:] * eq.q[:3])) / 0.2)
+        assert max(changes) == pytest.approx(1.0, rel=1e-12)  # 2 cm of length or 0.2 rad of bending
+        start = eq.q + 0.01 * offset
+        traj = simulate(params, start, tau=tau, t_end=2.0, dt=1e-3, method="adaptive", rtol=1e-10, atol=1e-13)
+        eta = (traj.q - eq.q) @ result.mass_matrix @ result.shapes
+        amplitude = 0.01 * modal[i]
+        omega = 2 * np.pi * result.frequencies_hz[i]
+        assert np.max(np.abs(eta[:, i] - amplitude * np.cos(omega * traj.t))) < 0.01 * abs(amplitude)
+        assert np.max(np.abs(np.delete(eta, i, axis=1))) < 0.01 * abs(amplitude)
+
+
+def test_mode_excitation_refuses_what_it_cannot_do():
+    preset = load_preset("octarm_interactive")
+    for bad in ("4", "0", 1, None, "../1"):
+        with pytest.raises(InvalidCommandError, match="excite_mode must be one of"):
+            mode_excitation(preset.params, preset.q0, np.zeros(6), bad)
+    paper = load_preset("paper_step_extension")
+    with pytest.raises(InvalidCommandError, match="no mode to excite"):
+        mode_excitation(paper.params, paper.q0, paper.schedule(0.0), "1")
+
+
+def test_readouts_show_the_first_three_natural_frequencies():
+    preset = load_preset("vertical_gravity")
+    q = np.array([0.3, 0.28, 0.31, -0.5, -0.4, 0.2])
+    diag = diagnostics_at(q, np.full(6, 0.1), preset.params)
+    assert diag is not None
+    assert diag.natural_frequencies == tuple(modes(preset.params, q).frequencies_hz[:3])
+    assert format_frequencies((0.8, 1.25, float("nan"))) == "0.8 1.25 unstable"

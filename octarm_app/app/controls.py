@@ -30,10 +30,12 @@ from ..core.control import CONTROLLER_LABELS
 from ..core.preset import Preset
 from ..io.downloads import csv_gz_bytes, run_zip_bytes
 from ..live import engine as eng
+from ..live.excitation import mode_excitation
 from ..live.inputs import (
     CONTROL_MODE,
     CONTROL_OMEGA,
     CONTROL_ZETA,
+    EXCITE_MODE,
     INPUT_SOURCE,
     MASS,
     MASS_DISTRIBUTION,
@@ -156,6 +158,10 @@ class ControlPanel:
             )
             with gui.add_folder("Extensions"):
                 self.vectors = [self._vector(vec) for vec in VECTOR_INPUTS]
+        with gui.add_folder("Modes"):
+            gui.add_markdown("Start the arm swinging in a mode's shape, about its pose under the inputs.")
+            self.excite_mode = gui.add_dropdown(EXCITE_MODE.label, EXCITE_MODE.options, EXCITE_MODE.default)
+            gui.add_button("Excite").on_click(self._guarded(self._on_excite))
         with gui.add_folder("Data"):
             self.download_csv = gui.add_button("Download CSV (.csv.gz)")
             self.download_csv.on_click(self._guarded(self._on_download_csv))
@@ -277,6 +283,17 @@ class ControlPanel:
         for binding in self._bindings:
             if seq is not None and any(binding.handle is h for h in self.tau):
                 binding.pending_seq, binding.dirty = seq, True
+
+    def _on_excite(self, event) -> None:
+        if event.client is None:
+            return
+        snap = self._engine.snapshot()  # the solve runs here, in viser's callback thread, not the engine's
+        try:
+            command = mode_excitation(snap.params, snap.q, snap.tau, self.excite_mode.value)
+        except InvalidCommandError as exc:
+            self.notify(event.client, "Not applied", str(exc))
+            return
+        self.post_from(event, command)
 
     def _mass_command(self, value):
         params = self._engine.snapshot().params

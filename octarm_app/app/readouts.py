@@ -35,6 +35,7 @@ def format_readouts(snap: Snapshot) -> str:
             ("kinetic / potential [J]", f"{d.kinetic_energy:.4e} / {d.potential_energy:.4e}"),
             ("det M", f"{d.det_mass_matrix:.4e}"),
             ("skew residual of M' - 2V", f"{d.skew_residual:.1e}"),
+            ("natural frequencies 1-3 [Hz]", format_frequencies(d.natural_frequencies)),
         ]
     if snap.target is not None:
         rows.append(("control", format_control(snap).replace("**", "")))
@@ -47,6 +48,11 @@ def format_readouts(snap: Snapshot) -> str:
         rows.append(("stopped", snap.failure))
     body = "\n".join(f"| {name} | {value} |" for name, value in rows)
     return "| | |\n|---|---|\n" + body
+
+
+def format_frequencies(frequencies) -> str:
+    """The lowest natural frequencies of the arm held at its pose; "unstable" for a NaN one."""
+    return " ".join(f"{f:.3g}" if math.isfinite(f) else "unstable" for f in frequencies) or "-"
 
 
 def format_status(snap: Snapshot) -> str:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import coriolis_matrix, energy, mass_matrix, tip_pose
+from .modes import modes
 from .params import ArmParams
 from .trajectory import Trajectory
 
@@ -56,10 +57,15 @@ class Diagnostics:
     kinetic_energy: float  # [J]
     potential_energy: float  # [J]
     tip: tuple[float, float, float]  # x [m], z [m], heading [rad]
+    # The three lowest undamped natural frequencies of the arm held at this pose [Hz] (`modes`);
+    # NaN for a direction in which the pose is unstable.
+    natural_frequencies: tuple[float, ...] = ()
 
 
 def diagnostics_at(q, qd, params: ArmParams) -> Diagnostics | None:
-    """det M, the skew residual, the energies and the tip at (q, q'); None if any is not finite.
+    """det M, the skew residual, the energies, the tip and the first three natural frequencies at (q, q').
+
+    None if one of the first five is not finite (a frequency may be NaN: an unstable direction).
 
     A state at the edge of the model's domain (a ValueError from the model)
     also gives None, so that a caller can keep its last values.
@@ -75,6 +81,7 @@ def diagnostics_at(q, qd, params: ArmParams) -> Diagnostics | None:
                 kinetic_energy=float(kinetic),
                 potential_energy=float(potential),
                 tip=(float(x), float(z), float(heading)),
+                natural_frequencies=tuple(float(f) for f in modes(params, q).frequencies_hz[:3]),
             )
     except ValueError:
         return None

@@ -18,6 +18,7 @@ import scipy.linalg
 import scipy.optimize
 
 from .arguments import check_configuration
+from .equilibrium import MARGINAL_RTOL
 from .linearization import check_params, linearize, term_jacobians
 from .params import ArmParams
 
@@ -132,6 +133,8 @@ def modes(params: ArmParams, q) -> Modes:
     Ks = np.diag(params.stiffness) + jac.d_gravity_dq
     tau_hold = np.asarray(params.stiffness) * (q - np.asarray(params.rest_pose)) + jac.gravity
     omega2, shapes = scipy.linalg.eigh(0.5 * (Ks + Ks.T), M)
+    # A direction with neither spring nor gravity has omega^2 = 0, which rounding may make slightly negative.
+    omega2[np.abs(omega2) <= MARGINAL_RTOL * np.max(np.abs(omega2))] = 0.0
     for i in range(6):  # sign: the largest kinetic-energy share positive
         shares = shapes[:, i] * (M @ shapes[:, i])
         j = int(np.argmax(np.abs(shares)))

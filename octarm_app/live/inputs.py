@@ -35,6 +35,7 @@ from ..kernels.layout import CHANNEL_UNITS
 
 __all__ = [
     "DAMPING",
+    "EXCITE_MODE",
     "GRAVITY",
     "INPUT_SOURCE",
     "MASS",
@@ -146,6 +147,8 @@ CONTROL_ZETA = NumberInput("zeta", "damping ratio", "1", *SAMPLED_ZETA_RANGE, 0.
 # The target may go anywhere the arm could ever be drawn; out-of-reach targets are the controller's to handle.
 TARGET_X = NumberInput("target_x", "target x [m]", "m", -5.0, 5.0, 0.001, 0.75)
 TARGET_Z = NumberInput("target_z", "target z [m]", "m", -5.0, 5.0, 0.001, 0.25)
+# Which vibration mode the "Excite" button starts (`live.excitation`): 1 is the lowest frequency.
+EXCITE_MODE = ChoiceInput("excite_mode", "mode to excite", ("1", "2", "3"), "1")
 MASS = NumberInput("mass", "mass [kg]", "kg", 0.05, 10.0, 0.05, 1.0)
 RADIUS = NumberInput("radius", "radius [m]", "m", 0.0, 0.1, 0.001, 0.03)
 MASS_DISTRIBUTION = ChoiceInput(
