@@ -160,7 +160,9 @@ class ControlPanel:
                 self.vectors = [self._vector(vec) for vec in VECTOR_INPUTS]
         with gui.add_folder("Modes"):
             gui.add_markdown("Start the arm swinging in a mode's shape, about its pose under the inputs.")
-            self.excite_mode = gui.add_dropdown(EXCITE_MODE.label, EXCITE_MODE.options, EXCITE_MODE.default)
+            self.excite_mode = gui.add_dropdown(
+                EXCITE_MODE.label, EXCITE_MODE.options, initial_value=EXCITE_MODE.default
+            )
             gui.add_button("Excite").on_click(self._guarded(self._on_excite))
         with gui.add_folder("Data"):
             self.download_csv = gui.add_button("Download CSV (.csv.gz)")

@@ -126,9 +126,11 @@ def equilibrium(params: ArmParams, tau, q_guess=None) -> Equilibrium:
     lower = np.concatenate([np.full(3, params.min_length), np.full(3, -np.inf)])
     r, Ks, scale = _static(q, tau, params)
     if np.max(np.abs(r)) > RESIDUAL_RTOL * scale:
+        # pyright infers jac's type from its default ("2-point"); scipy takes a callable there.
         sol = scipy.optimize.least_squares(
-            residual, q, jac=jacobian, bounds=(lower, np.inf), method="trf", x_scale="jac",
-            ftol=1e-15, xtol=1e-15, gtol=1e-15, max_nfev=200,
+            residual, q, jac=jacobian,  # pyright: ignore[reportArgumentType]
+            bounds=(lower, np.inf), method="trf", x_scale="jac", ftol=1e-15, xtol=1e-15, gtol=1e-15,
+            max_nfev=200,
         )  # fmt: skip
         q = sol.x
         r, Ks, scale = _static(q, tau, params)

@@ -81,7 +81,9 @@ def holding_torque(params: ArmParams, q) -> np.ndarray:
     return np.asarray(params.stiffness) * (q - np.asarray(params.rest_pose)) + jac.gravity
 
 
-def _pair_poles(eigenvalues: np.ndarray, vectors: np.ndarray, shapes: np.ndarray, M: np.ndarray):
+def _pair_poles(
+    eigenvalues: np.ndarray, vectors: np.ndarray, shapes: np.ndarray, M: np.ndarray
+) -> np.ndarray:
     """Assign the 12 eigenvalues of A to the 6 modes, two each, by the M-projection of their q-parts.
 
     The q-part of an eigenvector of A for mode i is close to phi_i (equal to it
@@ -141,10 +143,11 @@ def modes(params: ArmParams, q) -> Modes:
         if shapes[j, i] < 0:
             shapes[:, i] = -shapes[:, i]
     A = linearize(params, q, np.zeros(6), tau_hold).A
-    eigenvalues, vectors = scipy.linalg.eig(A)
+    found = scipy.linalg.eig(A)  # (eigenvalues, right eigenvectors as columns)
+    eigenvalues, vectors = np.asarray(found[0]), np.asarray(found[1])
     poles = _pair_poles(eigenvalues, vectors, shapes, M)
-    product = (poles[:, 0] * poles[:, 1]).real  # |lambda|^2 for a pair, lambda_1 lambda_2 for two real ones
-    total = -(poles[:, 0] + poles[:, 1]).real
+    product = np.real(poles[:, 0] * poles[:, 1])  # |lambda|^2 for a pair, lambda_1 lambda_2 for two real ones
+    total = -np.real(poles[:, 0] + poles[:, 1])
     with np.errstate(invalid="ignore", divide="ignore"):
         pole_omega = np.where(product > 0, np.sqrt(np.abs(product)), math.nan)
         zeta = np.where(product > 0, total / (2.0 * pole_omega), math.nan)
