@@ -10,6 +10,7 @@ form; the LQR example's closed loop; the two commands.
 from __future__ import annotations
 
 import importlib.util
+import time
 from pathlib import Path
 
 import numpy as np
@@ -333,3 +334,42 @@ def test_readouts_show_the_first_three_natural_frequencies():
     assert diag is not None
     assert diag.natural_frequencies == tuple(modes(preset.params, q).frequencies_hz[:3])
     assert format_frequencies((0.8, 1.25, float("nan"))) == "0.8 1.25 unstable"
+
+
+def _readout_q(text: str) -> np.ndarray | None:
+    """q [m, 1/m] from the readouts table ("| d1 d2 d3 [m] | ... |" and "| k1 k2 k3 [1/m] | ... |")."""
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 2 and cells[0] in ("d1 d2 d3 [m]", "k1 k2 k3 [1/m]"):
+            rows[cells[0]] = [float(x) for x in cells[1].split()]
+    if len(rows) != 2:
+        return None
+    return np.array(rows["d1 d2 d3 [m]"] + rows["k1 k2 k3 [1/m]"])
+
+
+def test_excite_button_puts_the_live_arm_in_the_chosen_shape(running_app):
+    """Over the websocket, as a browser: Pause, choose mode 2, Excite: the readouts show q_eq + a phi_2."""
+    from viser_ws import ViserClient
+
+    preset = load_preset("octarm_interactive")  # the app's default preset, driven by its sliders
+    tau = preset.schedule(0.0)
+    expected = np.array(mode_excitation(preset.params, preset.q0, tau, "2").q)
+
+    def shown(client):
+        with client.lock:
+            texts = [
+                el.props.get("_markdown", "") for el in client.gui.values() if el.kind == "GuiMarkdownMessage"
+            ]
+        return next((q for q in map(_readout_q, texts) if q is not None), None)
+
+    with ViserClient(running_app) as client:
+        assert client.wait_for(lambda: shown(client) is not None, timeout=30)
+        client.click("Pause")
+        client.set_value("mode to excite", "2")
+        time.sleep(0.3)
+        client.click("Excite")
+        reached = client.wait_for(
+            lambda: (q := shown(client)) is not None and np.max(np.abs(q - expected)) <= 5e-5, timeout=10
+        )
+        assert reached, f"the readouts show q = {shown(client)}, expected {expected}"
