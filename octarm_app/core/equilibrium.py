@@ -44,7 +44,8 @@ class Equilibrium:
         potential U(q) - tau . q, asymptotically stable with damping),
         "unstable" (an eigenvalue < 0: a saddle or maximum) or "marginal"
         (an eigenvalue zero to rounding, e.g. a coordinate with no spring).
-    evaluations: how many times the static forces were evaluated.
+    evaluations: how many times the solver evaluated the static forces or K_s
+        (0: the guess was already in balance).
     """
 
     q: np.ndarray
@@ -121,6 +122,8 @@ def equilibrium(params: ArmParams, tau, q_guess=None) -> Equilibrium:
         return _static(x, tau, params)[0]
 
     def jacobian(x: np.ndarray) -> np.ndarray:
+        nonlocal evaluations
+        evaluations += 1
         return _static(x, tau, params)[1]
 
     lower = np.concatenate([np.full(3, params.min_length), np.full(3, -np.inf)])
