@@ -41,7 +41,8 @@ class Equilibrium:
     stiffness_eigenvalues: the eigenvalues of K_s, ascending (mixed units:
         their signs, not their sizes, are comparable).
     stability: "stable" (K_s positive definite: a strict minimum of the
-        potential U(q) - tau . q, asymptotically stable with damping),
+        potential U(q) - tau . q; asymptotically stable when every
+        coordinate is damped),
         "unstable" (an eigenvalue < 0: a saddle or maximum) or "marginal"
         (an eigenvalue zero to rounding, e.g. a coordinate with no spring).
     evaluations: how many times the solver evaluated the static forces or K_s

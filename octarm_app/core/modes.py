@@ -44,11 +44,12 @@ class Modes:
     poles: (6, 2) complex [1/s], the two eigenvalues of A that belong to
         each mode (a conjugate pair, or two real ones when it is overdamped).
     pole_frequencies_hz: sqrt(lambda_1 lambda_2) / 2 pi per mode [Hz], the
-        damped system's natural frequency (equal to ``frequencies_hz`` when
-        D is proportional to M or K_s).
+        damped system's natural frequency (equal to ``frequencies_hz`` for
+        proportional damping, D = alpha M + beta K_s).
     damping_ratios: -(lambda_1 + lambda_2) / (2 sqrt(lambda_1 lambda_2))
         per mode (dimensionless; 0 without damping, > 1 overdamped, NaN for
         an unstable or zero-frequency mode).
+    mass_matrix: M(q) (6x6), in the units of `octarm_app.mass_matrix`.
     """
 
     q: np.ndarray
