@@ -309,6 +309,11 @@ class ControlPanel:
             changes["section_masses"] = tuple(m * scale for m in params.section_masses)
         return eng.UpdateParams(changes)
 
+    def offer_presets(self, presets: dict[str, Preset]) -> None:
+        """Offer these presets in the preset dropdown (the start-up fills it once the page is drawn)."""
+        self._presets = dict(presets)
+        self.preset.options = tuple(self._presets)
+
     def _load_preset_command(self, name):
         preset = self._presets.get(name) if isinstance(name, str) else None
         if preset is None:  # only the offered names: never a path from the browser

@@ -315,7 +315,7 @@ def serve(
         )
         # The whole page at once, before any kernel of the simulation runs (a first start compiles them).
         engine = eng.SimEngine(loaded, deferred=True)
-        built = in_background(lambda: ArmApp(server, engine, app_presets(loaded), files), stop)
+        built = in_background(lambda: ArmApp(server, engine, {loaded.name: loaded}, files), stop)
         if built is None:
             return
         app = built[0]
@@ -323,13 +323,24 @@ def serve(
         panel = StartupPanel(server, app.controls.run_folder, app.controls.status)
         # The closed loop compiles after the arm is live, unless the preset starts with it.
         with_controllers = loaded.controller is not None
+        # Reading and checking every shipped preset runs the model (a first start compiles it): after
+        # the page is drawn, before the warm-up that needs the same kernels.
+        offered = in_background(lambda: app_presets(loaded), stop)
+        if offered is None:
+            return
+        app.controls.offer_presets(offered[0])
         seconds = warm_up_in_background(panel, stop, with_controllers)
         if seconds is None:
             return
         panel.remove()
         engine.start()
         held.release()
-        compile_the_rest(controllers=not with_controllers)
+        compile_the_rest(
+            controllers=not with_controllers,
+            on_done=lambda s: print(
+                f"octarm_app: controllers and readouts ready ({s:.1f} s after live)", flush=True
+            ),
+        )
         if not paused:
             engine.post(eng.Play())
         print(
