@@ -22,6 +22,7 @@ LAYERS = (
     ("sim", ("octarm_app.sim",)),
     ("io", ("octarm_app.io",)),
     ("sweeps", ("octarm_app.sweeps",)),
+    ("fit", ("octarm_app.fit",)),
     ("live", ("octarm_app.live",)),
     ("app", ("octarm_app.app",)),
     ("cli", ("octarm_app.cli", "octarm_app.__main__")),

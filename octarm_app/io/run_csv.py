@@ -132,7 +132,11 @@ def read_run(data: bytes, name: str, params: ArmParams | None = None) -> Traject
     t, q = column_block(REQUIRED[:1])[:, 0], column_block(REQUIRED[1:])
     qd = column_block(RATES) if has_rates else np.gradient(q, t, axis=0, edge_order=2)
     tau = column_block(INPUTS) if has_tau else np.zeros_like(q)
-    info = {"source": name, "rates": "from the file" if has_rates else "finite differences of q"}
+    info = {
+        "source": name,
+        "rates": "from the file" if has_rates else "finite differences of q",
+        "inputs": "from the file" if has_tau else "zero (no tau columns)",
+    }
     return Trajectory(t=t, q=q, qd=np.ascontiguousarray(qd), tau=tau, params=params, info=info)
 
 
