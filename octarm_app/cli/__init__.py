@@ -8,6 +8,7 @@
     octarm-app verify OUT.csv                            check a CSV against its .json sidecar
     octarm-app render RUN.csv -o RUN.viser [--fps F]     a run as a viser recording (or .html)
     octarm-app sweep SWEEP_OR_PATH -o OUT_DIR [--workers N] [--scheduler ADDRESS] [--method M]
+    octarm-app fit MEASURED.csv --base PRESET --fit KEYS -o FITTED.toml [--plot FILE.png]
 
 Exit codes: 0 success, 1 a simulation stopped early, a check failed or a CSV
 does not match its sidecar, 2 bad input (unknown preset, bad preset file, bad
@@ -35,7 +36,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from .._version import __version__
-from . import check, presets, render, serve, simulate, sweep, verify
+from . import check, fit, presets, render, serve, simulate, sweep, verify
 from .common import (
     EXIT_FAIL,
     EXIT_INTERRUPTED,
@@ -61,7 +62,7 @@ __all__ = [
 ]
 
 # The subcommands in the order `--help` lists them; each module adds its parser and runs it.
-SUBCOMMANDS = (serve, presets, simulate, check, verify, render, sweep)
+SUBCOMMANDS = (serve, presets, simulate, check, verify, render, sweep, fit)
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "serve": serve.run,
     "presets": presets.run,
@@ -70,9 +71,10 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "verify": verify.run,
     "render": render.run,
     "sweep": sweep.run,
+    "fit": fit.run,
 }
 # Commands during which SIGTERM is handled like Ctrl-C (`serve` handles it itself).
-SIGTERM_AS_INTERRUPT = ("simulate", "check", "sweep")
+SIGTERM_AS_INTERRUPT = ("simulate", "check", "sweep", "fit")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -95,6 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _interrupted_message(command: str | None, how: str, args: argparse.Namespace) -> str:
     if command == "simulate":
         return f"{PROG}: {how}; no CSV written"
+    if command == "fit":
+        return f"{PROG}: {how} before the first simulation finished; nothing written"
     if command == "sweep":
         return (
             f"{PROG}: {how}; the completed chunks are kept in {args.output}: "

@@ -130,7 +130,9 @@ class RecordModel:
             q[retry], ok[retry] = q_back, ok_back
         if not ok.all():
             names = [self.unknowns[j].name for j in np.flatnonzero(~ok)]
-            raise RuntimeError(f"{', '.join(names)}: the model cannot run on either side: {self.last_failure}")
+            raise RuntimeError(
+                f"{', '.join(names)}: the model cannot run on either side: {self.last_failure}"
+            )
         jac = np.empty((r0.shape[0], p))
         for j in range(p):
             jac[:, j] = (self.residuals(q[j]) - r0) / steps[j]

@@ -48,8 +48,8 @@ def read_record(data: str | os.PathLike | bytes | Trajectory, params: ArmParams,
     ``params`` gives min_length for the file's checks. Raises `FitInputError`.
     """
     if isinstance(data, Trajectory):
-        traj, source = data, name or "trajectory"
-        has_tau = True
+        traj, source = data, name or str(data.info.get("source", "trajectory"))
+        has_tau = data.info.get("inputs", "from the file") == "from the file"
     else:
         if isinstance(data, bytes):
             raw, source = data, name or "data"

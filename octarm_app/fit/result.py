@@ -164,6 +164,7 @@ class FitResult:
     fitted: np.ndarray
     document: dict
     preset: Preset
+    interruption: BaseException | None = None  # the KeyboardInterrupt (or stop request) that ended it
 
     def value(self, key: str) -> float:
         """The fitted value of ``key``."""
@@ -180,7 +181,9 @@ class FitResult:
             shown = "unidentif." if not np.isfinite(se) else f"{se:11.3g}"
             lines.append(f"{key:<26} {a:12.6g} {b:12.6g} {shown:>11}  {unit}")
         lines.append(f"{'residual RMS':<26} {'before':>12} {'after':>12} {'noise':>11}")
-        for name, unit, a, b, s in zip(COORDINATES, COORDINATE_UNITS, self.rms_before, self.rms_after, self.sigma):
+        for name, unit, a, b, s in zip(
+            COORDINATES, COORDINATE_UNITS, self.rms_before, self.rms_after, self.sigma
+        ):
             lines.append(f"{name:<26} {a:12.4g} {b:12.4g} {s:11.3g}  {unit}")
         lines.append(
             f"rank {self.rank} of {len(self.keys)}, condition number {self.condition:.3g}; "
@@ -193,4 +196,3 @@ class FitResult:
             f"{self.wall_seconds:.2f} s ({self.kernel_seconds:.2f} s simulating); {self.message}"
         )
         return "\n".join(lines)
-

@@ -11,28 +11,31 @@ for the damped arms of this project, and where it is not.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Literal
 
+import numba
 import numpy as np
 from scipy.optimize import least_squares
 from tqdm import tqdm
 
+from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory
 from .model import RecordModel
 from .record import FitInputError, Record, estimate_noise, held_schedule, read_record
 from .result import FitError, FitResult, fitted_document, statistics, unit_of
-from .unknowns import base_document, resolve_unknowns
+from .unknowns import base_document, resolve_unknowns, with_params
 
 InputSource = Literal["auto", "data", "schedule"]
 MIN_SIGMA = 1e-9  # [m or 1/m]: the smallest noise level a coordinate is weighted with
 DEFAULT_MAX_EVALUATIONS = 100
 
 
-class _StopRequested(Exception):
+class _StopRequestedError(Exception):
     """`fit`'s ``should_stop`` said to stop: end like Ctrl-C, with the best values so far."""
 
 
@@ -65,7 +68,9 @@ def fit(
     bounds: dict[str, tuple[float, float]] | None = None,
     noise: Sequence[float] | None = None,
     inputs: InputSource = "auto",
+    params: ArmParams | None = None,
     max_evaluations: int = DEFAULT_MAX_EVALUATIONS,
+    threads: int | None = None,
     progress: bool = False,
     on_progress: Callable[[int, int, float], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
@@ -80,8 +85,12 @@ def fit(
     key, inside the schema's. noise: the noise levels [m, 1/m] (2 or 6
     numbers; default estimated from the data). inputs: "data" (the tau
     columns, held between samples), "schedule" (the base preset's) or "auto"
-    (the tau columns if the file has them). max_evaluations: residual
+    (the tau columns if the file has them). params: the arm's parameters to
+    start from instead of the base preset's (e.g. the live arm's; the fitted
+    preset holds them). max_evaluations: residual
     evaluations before giving up (the result then says converged=False).
+    threads: Numba threads for the batches (default all; a setting of the
+    calling thread only, e.g. to leave a core to the live engine).
     on_progress(evaluations, max_evaluations, cost) is called after each
     evaluation; should_stop() is polled before each.
 
@@ -95,6 +104,8 @@ def fit(
     if inputs not in ("auto", "data", "schedule"):
         raise FitInputError(f"fit: inputs: expected 'auto', 'data' or 'schedule', got {inputs!r}")
     preset, raw = base_document(base)
+    if params is not None:
+        preset, raw = with_params(preset, raw, params)
     record = read_record(data, preset.params)
     use_data = inputs == "data" or (inputs == "auto" and record.tau is not None)
     if use_data and record.tau is None:
@@ -122,7 +133,7 @@ def fit(
 
     def residuals(x: np.ndarray) -> np.ndarray:
         if should_stop is not None and should_stop():
-            raise _StopRequested
+            raise _StopRequestedError
         values = x * scales
         q, ok = model.run_one(values)
         r = model.residuals(q)
@@ -147,30 +158,46 @@ def fit(
             raise FitError(f"the Jacobian cannot be computed: {exc}") from None
         return jac * scales
 
-    interrupted, message, converged = False, "", False
+    interruption: BaseException | None = None
+    message, converged = "", False
     lower = np.array([u.lower for u in unknowns]) / scales
     upper = np.array([u.upper for u in unknowns]) / scales
+    with _numba_threads(threads):
+        try:
+            solution = least_squares(
+                residuals, x0, jac=jacobian, bounds=(lower, upper), method="trf", max_nfev=max_evaluations
+            )
+            converged, message = solution.status > 0, str(solution.message)
+        except (KeyboardInterrupt, _StopRequestedError) as exc:
+            if not best:
+                raise
+            interruption = exc
+            message = (
+                "interrupted: the best values so far" if isinstance(exc, KeyboardInterrupt) else "stopped"
+            )
+        finally:
+            bar.close()
+        return _result(
+            model, record, preset, raw, unknowns, best, counts, use_data, schedule, noise_source,
+            converged, interruption, message, t_wall,
+        )  # fmt: skip
+
+
+@contextlib.contextmanager
+def _numba_threads(threads: int | None) -> Iterator[None]:
+    """Within the block, this thread's batches use ``threads`` Numba threads (None: leave it)."""
+    previous = numba.get_num_threads()
+    if threads is not None:
+        numba.set_num_threads(min(max(1, int(threads)), numba.config.NUMBA_NUM_THREADS))
     try:
-        solution = least_squares(
-            residuals, x0, jac=jacobian, bounds=(lower, upper), method="trf", max_nfev=max_evaluations
-        )
-        converged, message = solution.status > 0, str(solution.message)
-    except (KeyboardInterrupt, _StopRequested) as exc:
-        if not best:
-            raise
-        interrupted = True
-        message = "interrupted: the best values so far" if isinstance(exc, KeyboardInterrupt) else "stopped"
+        yield
     finally:
-        bar.close()
-    return _result(
-        model, record, preset, raw, unknowns, best, counts, use_data, schedule, noise_source,
-        converged, interrupted, message, t_wall,
-    )  # fmt: skip
+        numba.set_num_threads(previous)
 
 
 def _result(
     model, record, preset, raw, unknowns, best, counts, use_data, schedule, noise_source,
-    converged, interrupted, message, t_wall,
+    converged, interruption, message, t_wall,
 ) -> FitResult:  # fmt: skip
     values = best["values"]
     try:
@@ -203,8 +230,8 @@ def _result(
         rms_after=rms(best["q"]),
         sigma=model.sigma,
         noise_source=noise_source,
-        converged=converged and not interrupted,
-        interrupted=interrupted,
+        converged=converged and interruption is None,
+        interrupted=interruption is not None,
         message=message,
         evaluations=counts["evaluations"],
         jacobians=counts["jacobians"] + 1,
@@ -216,6 +243,7 @@ def _result(
         fitted=best["q"],
         document=document,
         preset=fitted_preset,
+        interruption=interruption,
     )
 
 

@@ -11,6 +11,7 @@ user bounds inside those.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.limits import MAX_MAGNITUDE
+from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..io.presets import (
     BUILTIN_PREFIX,
@@ -27,6 +29,7 @@ from ..io.presets import (
     load_preset,
     looks_like_path,
     preset_dir,
+    preset_from_raw,
 )
 from ..io.schema import DocumentError, ErrorContext, format_path
 from ..kernels import layout
@@ -76,6 +79,16 @@ def base_document(base: str | os.PathLike | Preset) -> tuple[Preset, dict]:
     except (OSError, ValueError) as exc:
         raise FitInputError(f"{source}: cannot read the base preset's file ({exc})") from None
     return preset, raw
+
+
+def with_params(preset: Preset, raw: dict, params: ArmParams) -> tuple[Preset, dict]:
+    """The base preset and document with all of ``params`` in its [params] table."""
+    doc = copy.deepcopy(raw)
+    doc["params"] = {k: v for k, v in params.to_dict().items() if v is not None}
+    try:
+        return preset_from_raw(doc, preset.source, preset.name), doc
+    except PresetError as exc:
+        raise FitInputError(f"the base preset with these parameters cannot be used: {exc}") from None
 
 
 def _bounds(key: Key, preset: Preset) -> tuple[float, float]:
@@ -139,7 +152,11 @@ def resolve_unknowns(
             what = "the data's inputs" if key.target.kind == "table" else "the simulator's parameters"
             raise FitInputError(
                 f"fit: {name}: not one of {what} (allowed: params.*, initial.q0[i], initial.qd0[i]"
-                + (", inputs.tauN[i].value/end_value/amplitude/frequency/phase)" if inputs_from_schedule else ")")
+                + (
+                    ", inputs.tauN[i].value/end_value/amplitude/frequency/phase)"
+                    if inputs_from_schedule
+                    else ")"
+                )
             )
         if any(u.name == name for u in unknowns):
             raise FitInputError(f"fit: {name}: named twice")

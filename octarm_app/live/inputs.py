@@ -35,6 +35,8 @@ from ..kernels.layout import CHANNEL_UNITS
 
 __all__ = [
     "DAMPING",
+    "FIT_CHOICE",
+    "FIT_KEYS",
     "GRAVITY",
     "INPUT_SOURCE",
     "MASS",
@@ -171,6 +173,16 @@ PARAM_INPUTS: dict[str, NumberInput | ChoiceInput | tuple[NumberInput, ...]] = {
     "damping": DAMPING,
     "gravity": GRAVITY,
 }
+
+# "Fit parameters" in the Runs folder: which fields of the arm a loaded run is fitted for (sweep keys,
+# an array's key meaning each of its entries; `octarm_app.fit`).
+FIT_KEYS: dict[str, tuple[str, ...]] = {
+    "stiffness": ("params.stiffness",),
+    "damping": ("params.damping",),
+    "mass": ("params.mass",),
+    "all three": ("params.stiffness", "params.damping", "params.mass"),
+}
+FIT_CHOICE = ChoiceInput("fit_parameters", "fit", tuple(FIT_KEYS), "stiffness")
 
 
 def _nice_step(span: float) -> float:
