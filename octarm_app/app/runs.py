@@ -27,6 +27,7 @@ from ..core.trajectory import Trajectory
 from ..io.run_csv import MAX_RUN_BYTES, RunFileError, read_run
 from ..live import engine as eng
 from .controls import publish_value
+from .fitting import FitPanel
 from .recording import record_run
 from .scene import ArmScene
 
@@ -84,6 +85,7 @@ class RunsPanel:
             )
             self.save = gui.add_button("Save recording (.viser)")
             self.save.on_click(self._on_save)
+            self.fitting = FitPanel(server, engine, self, post, notify)
 
     # ---- callbacks: panel state, or a command ---------------------------------------
 
@@ -188,6 +190,7 @@ class RunsPanel:
     def update(self, snap: eng.Snapshot) -> None:
         """Advance the playing runs, follow live time where locked, draw the ghosts (in server.atomic())."""
         now = time.monotonic()
+        self.fitting.update()
         with self._lock:
             for run in self.runs:
                 t0, t1 = float(run.traj.t[0]), float(run.traj.t[-1])

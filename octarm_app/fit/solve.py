@@ -165,7 +165,12 @@ def fit(
     with _numba_threads(threads):
         try:
             solution = least_squares(
-                residuals, x0, jac=jacobian, bounds=(lower, upper), method="trf", max_nfev=max_evaluations
+                residuals,
+                x0,
+                jac=jacobian,  # pyright: ignore[reportArgumentType]  (scipy's stubs allow only strings)
+                bounds=(lower, upper),
+                method="trf",
+                max_nfev=max_evaluations,
             )
             converged, message = solution.status > 0, str(solution.message)
         except (KeyboardInterrupt, _StopRequestedError) as exc:
@@ -188,7 +193,7 @@ def _numba_threads(threads: int | None) -> Iterator[None]:
     """Within the block, this thread's batches use ``threads`` Numba threads (None: leave it)."""
     previous = numba.get_num_threads()
     if threads is not None:
-        numba.set_num_threads(min(max(1, int(threads)), numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(min(max(1, int(threads)), numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     try:
         yield
     finally:

@@ -41,7 +41,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
-_CONTEXT = ErrorContext("fit", PRESET_SCHEMA, FitInputError)
+_CONTEXT = ErrorContext("fit", PRESET_SCHEMA)  # its DocumentErrors become FitInputErrors
 
 
 @dataclass(frozen=True)
@@ -168,7 +168,7 @@ def resolve_unknowns(
                 f"fit: {name}: bounds [{user[0]!r}, {user[1]!r}] are not inside the allowed "
                 f"[{schema[0]:.6g}, {schema[1]:.6g}] (lower < upper)"
             )
-        value = float(start.get(name, materialize(raw, key.path)))
+        value = float(start[name] if name in start else materialize(raw, key.path))
         if not (user[0] <= value <= user[1]):
             raise FitInputError(
                 f"fit: {name}: start value {value!r} is outside its bounds [{user[0]:.6g}, {user[1]:.6g}]"
