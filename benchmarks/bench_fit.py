@@ -1,4 +1,4 @@
-"""Fitting to a recorded run (`octarm_app.fit`): cost, and recovery in standard errors.
+"""Fitting to a recorded run (`octarm_app.fitting`): cost, and recovery in standard errors.
 
     python benchmarks/bench_fit.py [--quick]
 
@@ -35,10 +35,10 @@ import numpy as np
 from common import Table, load_average, log, machine_summary, versions, versions_line
 
 from octarm_app import load_preset, simulate_preset
-from octarm_app.fit import fit
-from octarm_app.fit.model import RecordModel
-from octarm_app.fit.record import held_schedule, read_record
-from octarm_app.fit.unknowns import base_document, resolve_unknowns
+from octarm_app.fitting import fit
+from octarm_app.fitting.model import RecordModel
+from octarm_app.fitting.record import held_schedule, read_record
+from octarm_app.fitting.unknowns import base_document, resolve_unknowns
 
 KEYS = [
     "params.stiffness[0]",
@@ -195,11 +195,11 @@ def main() -> None:
         levels = [(0.5, "half"), (1.0, "nominal"), (2.0, "twice")]
         if args.quick:
             cases, levels = cases[:2], levels[1:2]
-        for name, arm in cases:
-            for factor, label in levels:
+        for c, (name, arm) in enumerate(cases):
+            for n, (factor, label) in enumerate(levels):
                 noise = (NOISE[0] * factor, NOISE[1] * factor)
                 log(f"recovery: {name}, noise {label} ...")
-                b, d, t = make_record(folder, name.split()[0], arm, seed=11, noise=noise)
+                b, d, t = make_record(folder, name.split()[0], arm, seed=11 + 10 * c + n, noise=noise)
                 r = fit(d, b, KEYS, start=start_values(t))
                 z = (r.values - t) / r.standard_errors
                 shown = ", ".join(f"{x:+.2f}" for x in z)

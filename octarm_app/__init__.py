@@ -31,12 +31,14 @@ from .sim.simulate import simulate, simulate_preset
 
 if TYPE_CHECKING:
     from .app.recording import show
+    from .fitting import fit
     from .sweeps import sweep
 
 
 def __getattr__(name: str):
-    """``octarm_app.sweep`` (`octarm_app.sweeps.sweep`, it needs pyarrow) and ``octarm_app.show``
-    (`octarm_app.app.recording.show`, it needs viser), loaded on first use."""
+    """``octarm_app.sweep`` (`octarm_app.sweeps.sweep`, it needs pyarrow), ``octarm_app.show``
+    (`octarm_app.app.recording.show`, it needs viser) and ``octarm_app.fit`` (`octarm_app.fitting.fit`,
+    it needs scipy.optimize), loaded on first use."""
     if name == "sweep":
         from .sweeps import sweep  # deferred: pyarrow takes 0.2 s to load, the app does not need it
 
@@ -45,6 +47,10 @@ def __getattr__(name: str):
         from .app.recording import show  # deferred: viser loads only for the views
 
         return show
+    if name == "fit":
+        from .fitting import fit  # deferred: scipy.optimize and tomli_w load only for a fit
+
+        return fit
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -66,6 +72,7 @@ __all__ = [
     "bias_forces",
     "coriolis_matrix",
     "energy",
+    "fit",
     "forward_dynamics",
     "generalized_forces",
     "load_preset",

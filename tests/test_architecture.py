@@ -22,7 +22,7 @@ LAYERS = (
     ("sim", ("octarm_app.sim",)),
     ("io", ("octarm_app.io",)),
     ("sweeps", ("octarm_app.sweeps",)),
-    ("fit", ("octarm_app.fit",)),
+    ("fitting", ("octarm_app.fitting",)),
     ("live", ("octarm_app.live",)),
     ("app", ("octarm_app.app",)),
     ("cli", ("octarm_app.cli", "octarm_app.__main__")),

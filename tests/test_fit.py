@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from octarm_app import cli, load_preset, simulate_preset
-from octarm_app.fit import FitInputError, fit
-from octarm_app.fit import model as fit_model
-from octarm_app.fit.record import estimate_noise, held_schedule
-from octarm_app.fit.unknowns import base_document, resolve_unknowns
+from octarm_app.fitting import FitInputError, fit
+from octarm_app.fitting import model as fit_model
+from octarm_app.fitting.record import estimate_noise, held_schedule
+from octarm_app.fitting.unknowns import base_document, resolve_unknowns
 
 NOISE = (5e-4, 0.01)  # [m], [1/m]: the measurement noise of the lengths and of the curvatures
 KEYS = ["params.stiffness[0]", "params.stiffness[3]", "params.damping[0]", "params.mass"]
@@ -153,7 +153,7 @@ def test_jacobian_matches_central_differences(arm, tmp_path):
     data = tmp_path / "m.csv"
     write_csv(data, truth.t, measured(truth, seed=4), truth.tau)
     preset, raw = base_document(base)
-    from octarm_app.fit.record import read_record  # the record as `fit` reads it
+    from octarm_app.fitting.record import read_record  # the record as `fit` reads it
 
     record = read_record(data, preset.params)
     unknowns = resolve_unknowns(KEYS, preset, raw)

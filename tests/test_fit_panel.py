@@ -1,4 +1,4 @@
-""" "Fit parameters" in the Runs folder (`app.fitting.FitPanel`) on a real viser server, its callbacks fed
+""" "Fit parameters" in the Runs folder (`app.fit_panel.FitPanel`) on a real viser server, its callbacks fed
 events directly: a loaded run fitted in the background, its result shown, applied to the live arm, and
 the refusals (no run, a fit already running, a value outside the sliders, nothing fitted yet)."""
 

@@ -27,7 +27,7 @@ from ..core.trajectory import Trajectory
 from ..io.run_csv import MAX_RUN_BYTES, RunFileError, read_run
 from ..live import engine as eng
 from .controls import publish_value
-from .fitting import FitPanel
+from .fit_panel import FitPanel
 from .recording import record_run
 from .scene import ArmScene
 

@@ -8,9 +8,9 @@ import signal
 import sys
 from pathlib import Path
 
-from ..fit import FitError, FitInputError, fit
-from ..fit.plot import MISSING_MATPLOTLIB, have_matplotlib, plot_fit
-from ..fit.solve import DEFAULT_MAX_EVALUATIONS
+from ..fitting import FitError, FitInputError, fit
+from ..fitting.plot import MISSING_MATPLOTLIB, have_matplotlib, plot_fit
+from ..fitting.solve import DEFAULT_MAX_EVALUATIONS
 from ..io.atomic_files import atomic_write_bytes
 from .common import (
     EXIT_FAIL,

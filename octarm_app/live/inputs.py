@@ -175,7 +175,7 @@ PARAM_INPUTS: dict[str, NumberInput | ChoiceInput | tuple[NumberInput, ...]] = {
 }
 
 # "Fit parameters" in the Runs folder: which fields of the arm a loaded run is fitted for (sweep keys,
-# an array's key meaning each of its entries; `octarm_app.fit`).
+# an array's key meaning each of its entries; `octarm_app.fitting`).
 FIT_KEYS: dict[str, tuple[str, ...]] = {
     "stiffness": ("params.stiffness",),
     "damping": ("params.damping",),

@@ -2,7 +2,7 @@
 
 The choice of what to fit is the declared `live.inputs.FIT_CHOICE` (its
 options map to sweep keys, `FIT_KEYS`); nothing a browser sends becomes a key,
-a path or code. The fit (`octarm_app.fit`) starts from the live arm's
+a path or code. The fit (`octarm_app.fitting`) starts from the live arm's
 parameters and the live preset's initial state, with the run's own inputs (its
 tau columns, else the preset's schedule), in a daemon thread that leaves one
 core to the engine; the engine keeps running. Its progress and result are
@@ -25,7 +25,7 @@ from ..live.inputs import FIT_CHOICE, FIT_KEYS
 if TYPE_CHECKING:
     import viser
 
-    from ..fit import FitResult
+    from ..fitting import FitResult
     from .runs import RunsPanel
 
 FIT_MAX_EVALUATIONS = 60  # a browser's fit gives up after this many residual evaluations
@@ -125,7 +125,7 @@ class FitPanel:
             )
 
         # deferred: scipy.optimize loads on the first fit, not at the app's start
-        from ..fit import FitError, FitInputError, fit
+        from ..fitting import FitError, FitInputError, fit
 
         try:
             result = fit(
