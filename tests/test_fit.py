@@ -220,6 +220,16 @@ def test_array_keys_expand_and_bounds_are_checked(arm):
         resolve_unknowns(["initial.q0[1]"], preset, raw, start={"initial.q0[1]": 0.005})  # min_length 0.01
 
 
+def test_a_closed_loop_base_needs_the_recorded_torques(tmp_path):
+    """Without tau columns the model would run the preset's schedule open loop, not its controller."""
+    preset = load_preset("control_tip_setpoint")
+    truth = simulate_preset(preset, t_end=0.5)
+    data = tmp_path / "closed_loop.csv"
+    write_csv(data, truth.t, truth.q)
+    with pytest.raises(FitInputError, match=r"has a \[controller\].*tau1 .. tau6 columns"):
+        fit(data, "control_tip_setpoint", ["params.mass"])
+
+
 def test_stop_keeps_the_best_values_so_far(arm, tmp_path):
     base, truth = arm
     preset = load_preset(base)

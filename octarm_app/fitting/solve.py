@@ -110,6 +110,11 @@ def fit(
     use_data = inputs == "data" or (inputs == "auto" and record.tau is not None)
     if use_data and record.tau is None:
         raise FitInputError(f"{record.source}: no tau1 .. tau6 columns (needed with inputs='data')")
+    if not use_data and preset.controller is not None:
+        raise FitInputError(
+            f"{preset.source}: the base preset has a [controller], and a fit runs the model open loop: "
+            "give the record's tau1 .. tau6 columns (inputs='data')"
+        )
     schedule = held_schedule(record.t, record.tau) if use_data and record.tau is not None else preset.schedule
     unknowns = resolve_unknowns(_keys(keys), preset, raw, start, bounds, inputs_from_schedule=not use_data)
     sigma, noise_source = _noise(noise, record)
