@@ -22,6 +22,7 @@ LAYERS = (
     ("sim", ("octarm_app.sim",)),
     ("io", ("octarm_app.io",)),
     ("sweeps", ("octarm_app.sweeps",)),
+    ("fitting", ("octarm_app.fitting",)),
     ("live", ("octarm_app.live",)),
     ("app", ("octarm_app.app",)),
     ("envs", ("octarm_app.envs",)),  # Gymnasium environments; their browser view is the app's scene
