@@ -22,10 +22,10 @@ def plot_fit(result: FitResult, path: str | os.PathLike) -> None:
     """
     if not have_matplotlib():
         raise ModuleNotFoundError(MISSING_MATPLOTLIB)
-    import matplotlib  # deferred: an optional dependency, only loaded to draw
+    import matplotlib  # pyright: ignore[reportMissingImports]  # deferred: an optional dependency (docs extra)
 
     matplotlib.use("Agg")  # files only, no display
-    import matplotlib.pyplot as plt  # deferred: see above
+    import matplotlib.pyplot as plt  # pyright: ignore[reportMissingImports]  # deferred: see above
 
     fig, axes = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
     for j, (name, unit) in enumerate(zip(COORDINATES, COORDINATE_UNITS)):
