@@ -7,6 +7,7 @@ import signal
 import sys
 from pathlib import Path
 
+from ..io.controller_file import ControllerFileError, load_controller
 from ..io.trajectory_csv import sidecar_path, write_trajectory
 from .common import (
     EXIT_FAIL,
@@ -35,6 +36,12 @@ def add_parser(sub) -> None:
     )
     add_run_options(p)
     p.add_argument("-o", "--output", required=True, type=Path, metavar="OUT.csv", help="CSV file to write")
+    p.add_argument(
+        "--controller",
+        metavar="FILE.py:NAME",
+        help="drive the arm by the Python controller NAME(t, q, qd, target) -> tau of FILE.py "
+        "(docs/control.md, 'Your own controller'), at its control_period, instead of the preset's inputs",
+    )
     p.add_argument("--no-metadata", action="store_true", help="do not write the .json sidecar")
     p.add_argument(
         "--keep-partial",
@@ -53,7 +60,13 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"{out}: folder {out.parent} does not exist")
     if out.is_dir():
         raise UsageError(f"{out}: is a folder")
-    traj, failure = run_preset(preset, args)
+    controller = None
+    if args.controller is not None:
+        try:
+            controller = load_controller(args.controller)
+        except ControllerFileError as exc:
+            raise UsageError(str(exc)) from None
+    traj, failure = run_preset(preset, args, controller)
     if failure is not None:
         print(f"{PROG}: simulation stopped: {failure}", file=sys.stderr)
         if not args.keep_partial:

@@ -281,6 +281,27 @@ def _task_inertia(J, M, lam2, Lam):
 
 
 @kernel
+def saturate(tau, limit):
+    """Scale the torque vector tau (6) in place into |tau_j| <= limit[j]; returns whether it had to.
+
+    Saturation scales the whole vector down (its direction, the motion the law asks for, is
+    kept): clipping each entry alone would turn the arm off the law's path. A non-finite entry
+    (a state at the edge of the domain) makes the whole torque zero.
+    """
+    ratio = 1.0
+    for j in range(N_DOF):
+        if not math.isfinite(tau[j]):
+            ratio = 0.0
+        elif abs(tau[j]) > limit[j]:
+            ratio = min(ratio, limit[j] / abs(tau[j]))
+    if ratio < 1.0:
+        for j in range(N_DOF):
+            tau[j] = tau[j] * ratio if ratio > 0.0 else 0.0
+        return True
+    return False
+
+
+@kernel
 def control_torque(t, y, pvec, cvec, cstate, tau, row):
     """The controller's torque at time t and state y into tau (6), saturated; returns the flags.
 
@@ -355,19 +376,7 @@ def control_torque(t, y, pvec, cvec, cstate, tau, row):
         fz = Lam[1, 0] * ax + Lam[1, 1] * az
         for j in range(N_DOF):
             tau[j] += J[0, j] * fx + J[1, j] * fz
-    # Saturation scales the whole torque vector down (its direction, the motion the law asks
-    # for, is kept): clipping each entry alone would turn the arm off the law's path.
-    saturated = False
-    ratio = 1.0
-    for j in range(N_DOF):
-        if not math.isfinite(tau[j]):  # a state at the edge of the domain: hold nothing
-            ratio = 0.0
-        elif abs(tau[j]) > cvec[C_TAU_LIMIT + j]:
-            ratio = min(ratio, cvec[C_TAU_LIMIT + j] / abs(tau[j]))
-    if ratio < 1.0:
-        saturated = True
-        for j in range(N_DOF):
-            tau[j] = tau[j] * ratio if ratio > 0.0 else 0.0
+    saturated = saturate(tau, cvec[C_TAU_LIMIT : C_TAU_LIMIT + N_DOF])
     # Out of reach too: the torque limits hold the tip away from the target (saturated, barely closing).
     err = math.sqrt((tx - px) ** 2 + (tz - pz) ** 2)
     vx = 0.0

@@ -94,23 +94,28 @@ def run_schedule(
     return written, status, out_y, out_tau, stats
 
 
-def run_callable(method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, progress: Progress) -> RunResult:
-    """A run driven by ``schedule(t, q, qd) -> (6,)``, its value held over each output interval.
+def run_callable(
+    method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, progress: Progress, every: int = 1
+) -> RunResult:
+    """A run driven by ``schedule(t, q, qd) -> (6,)``, sampled every ``every`` output intervals and held.
 
-    Each interval is a run of its own (`run_schedule` over two samples, its
-    first step a thousandth of the interval), so ``progress`` follows every
-    sample at no cost to the results.
+    Each control period (``every`` intervals of the grid; the last one may be
+    shorter) is a run of its own: one kernel call (`run_schedule` over its
+    samples, its first step a thousandth of the period), so the callable costs
+    one call per period and ``progress`` follows every period at no cost to
+    the results.
     """
     n = t_grid.shape[0]
     out_y, out_tau, stats = _outputs(n)
     no_breaks = np.empty(0)
     out_y[0] = y0
-    for a in range(n - 1):
+    for a in range(0, n - 1, every):
+        b = min(a + every, n - 1)
         y = out_y[a].copy()
         tau_held = vector6(f"tau({t_grid[a]:.6g} s)", schedule(t_grid[a], y[:6].copy(), y[6:].copy()))
         table = Schedule.constant(tau_held).table
         got, status, piece_y, piece_tau, piece_stats = run_schedule(
-            method, y, t_grid[a : a + 2], table, no_breaks, pvec, rtol, atol, max_steps, None
+            method, y, t_grid[a : b + 1], table, no_breaks, pvec, rtol, atol, max_steps, None
         )
         out_y[a : a + got] = piece_y[:got]
         out_tau[a : a + got] = piece_tau[:got]
@@ -118,7 +123,7 @@ def run_callable(method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, prog
         if status != layout.STATUS_OK:
             return a + got, status, out_y, out_tau, stats
         if progress is not None:
-            progress(float(t_grid[a + 1]), float(t_grid[-1]))
+            progress(float(t_grid[b]), float(t_grid[-1]))
     out_tau[-1] = vector6("tau", schedule(t_grid[-1], out_y[-1, :6].copy(), out_y[-1, 6:].copy()))
     return n, layout.STATUS_OK, out_y, out_tau, stats
 

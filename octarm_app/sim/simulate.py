@@ -8,6 +8,7 @@ a ValueError naming t_end, dt and the limit, before allocating anything.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -75,6 +76,7 @@ def simulate(
     atol: float = DEFAULT_ATOL,
     max_steps: int = DEFAULT_MAX_STEPS,
     progress: Callable[[float, float], None] | None = None,
+    control_period: float | None = None,
 ) -> Trajectory:
     """Integrate the arm from (q0, qd0) over [0, t_end], sampled every dt.
 
@@ -96,7 +98,8 @@ def simulate(
         interval; "rk4" or "adaptive" only; the trajectory's ``control``
         holds its target, reference and flags), or a callable
         ``tau(t, q, qd) -> (6,)`` of the time [s] and the state, sampled and
-        held the same way (a digital controller running at 1/dt).
+        held the same way (a digital controller running at 1/dt, or at
+        1/``control_period``).
     t_end : float, optional
         Duration [s], > 0 and a whole multiple of ``dt`` (default 5.0).
     dt : float, optional
@@ -121,6 +124,13 @@ def simulate(
         KeyboardInterrupt takes effect there. The result is the same, bit
         for bit, with or without it: the integrator's steps, step size and
         step budget carry over from chunk to chunk.
+    control_period : float, optional
+        Only with a callable ``tau``: the period [s] at which it is called,
+        a whole multiple of ``dt`` (None, the default: ``dt``). Its torque is
+        held over each period (zero-order hold) and each period is integrated
+        by one kernel call, so the callable costs one call per period; the
+        samples between calls hold the torque applied. ``info`` records it as
+        ``control_period``.
 
     Returns
     -------
@@ -142,7 +152,8 @@ def simulate(
         t_end is not a whole multiple of dt, the grid has more than
         `MAX_SAMPLES` (5,000,000) samples (checked before anything is
         allocated), or a callable tau returns something else than 6 finite
-        numbers.
+        numbers, or ``control_period`` is given without a callable ``tau``, or
+        is not a whole multiple of ``dt`` (at least one).
     SimulationError
         If the state leaves the model's domain (MODEL.md, Validity): a section
         reaches ``params.min_length``, the state stops being finite or M stops
@@ -165,6 +176,8 @@ def simulate(
     info = {"method": method, "dt": dt, "t_end": float(t_grid[-1])}
     if method != "rk4":
         info.update(rtol=rtol, atol=atol)
+    if control_period is not None and (isinstance(tau, (Schedule, Controller)) or not callable(tau)):
+        raise ValueError("control_period applies to a callable tau(t, q, qd) only")
     if isinstance(tau, Controller):
         return run_controlled(params, tau, y0, t_grid, method, rtol, atol, max_steps, progress, info)
     schedule = _as_schedule(tau)
@@ -176,10 +189,27 @@ def simulate(
     else:
         info["schedule"] = {"callable": getattr(schedule, "__qualname__", repr(schedule))}
         info["input_hold"] = "zero-order"
-        result = run_callable(method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, progress)
+        every = control_samples(control_period, dt)
+        info["control_period"] = every * dt
+        result = run_callable(method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, progress, every)
     written, status, out_y, out_tau, stats = result
     info.update(steps=int(stats[0]), rejected_steps=int(stats[1]), rhs_evaluations=int(stats[2]))
     return finish(params, info, t_grid, written, status, out_y, out_tau)
+
+
+def control_samples(control_period: float | None, dt: float) -> int:
+    """How many samples of spacing dt [s] one control period [s] spans (None: one); ValueError unless a
+    whole number >= 1."""
+    if control_period is None:
+        return 1
+    ok = isinstance(control_period, (int, float)) and not isinstance(control_period, bool)
+    ratio = control_period / dt if ok and math.isfinite(control_period) else math.nan
+    every = round(ratio) if math.isfinite(ratio) else 0
+    if every < 1 or abs(ratio - every) > 1e-9 * every:
+        raise ValueError(
+            f"control_period must be a whole multiple of dt = {dt:g} s (at least dt), got {control_period!r}"
+        )
+    return every
 
 
 def simulate_preset(
