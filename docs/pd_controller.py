@@ -10,32 +10,41 @@ or headless on a preset (its tip target is the preset controller's, else where t
 
 The law (docs/control.md, "Your own controller"): a spring-damper pulls the tip
 p(q) toward the target, mapped to the six inputs by the transpose of the tip
-Jacobian J = dp/dq (by central differences of `tip_pose`),
+Jacobian J = dp/dq (by central differences),
 
     F = kp (target - p) + ki integral(target - p) dt - kd J q',     tau = J^T F,
 
 so tau_1..3 [N] act on the lengths and tau_4..6 [N m^2] on the curvatures. The
 arm's own springs hold the redundant directions (six inputs, a 2-D tip); the
-integral removes the offset they leave. Nothing here knows the arm's model.
+integral removes the offset they leave. Nothing here knows the arm's dynamics: only
+numpy is imported.
 """
 
 import numpy as np
 
-from octarm_app.core.model import tip_pose
-
 JACOBIAN_STEP = 1e-6  # [m or 1/m] central-difference step
 
 
-def tip_jacobian(q: np.ndarray) -> np.ndarray:
-    """dp/dq of the tip position (x, z) [m]: shape (2, 6), by central differences."""
-    J = np.empty((2, 6))
-    for j in range(6):
-        dq = np.zeros(6)
-        dq[j] = JACOBIAN_STEP
-        plus, minus = tip_pose(q + dq), tip_pose(q - dq)
-        J[0, j] = (plus[0] - minus[0]) / (2 * JACOBIAN_STEP)
-        J[1, j] = (plus[1] - minus[1]) / (2 * JACOBIAN_STEP)
-    return J
+def tip_positions(q: np.ndarray) -> np.ndarray:
+    """Tip positions (x, z) [m] of configurations q (..., 6): constant-curvature sections, base along +x.
+
+    Section i turns by theta_i = k_i d_i; its chord is d_i (sin(theta)/theta, (1 - cos(theta))/theta)
+    in the frame of its start, whose heading is the sum of the angles before it (docs/model.md).
+    """
+    d, k = q[..., :3], q[..., 3:]
+    theta = k * d
+    along = d * np.sinc(theta / np.pi)  # d sin(theta) / theta, finite at theta = 0
+    across = d * 0.5 * theta * np.sinc(theta / (2 * np.pi)) ** 2  # d (1 - cos(theta)) / theta
+    heading = np.cumsum(theta, axis=-1) - theta  # at each section's start
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack([(c * along - s * across).sum(-1), (s * along + c * across).sum(-1)], -1)
+
+
+def tip_and_jacobian(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tip (x, z) [m] and its Jacobian dp/dq (2, 6), by central differences in one batch."""
+    step = JACOBIAN_STEP * np.eye(6)
+    p = tip_positions(np.vstack([q, q + step, q - step]))
+    return p[0], (p[1:7] - p[7:]).T / (2 * JACOBIAN_STEP)
 
 
 class TipPD:
@@ -53,9 +62,8 @@ class TipPD:
         self.integral = np.zeros(2)
 
     def __call__(self, t, q, qd, target):
-        x, z, _ = tip_pose(q)
-        error = np.array(target) - (x, z)  # [m]
-        J = tip_jacobian(q)
+        tip, J = tip_and_jacobian(q)
+        error = np.asarray(target) - tip  # [m]
         self.integral += error * self.control_period
         held = self.integral_limit / self.ki  # anti-windup: the integral's force stays bounded
         self.integral = np.clip(self.integral, -held, held)

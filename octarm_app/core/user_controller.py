@@ -19,7 +19,7 @@ message names what went wrong.
 
 from __future__ import annotations
 
-import math
+import statistics
 import time
 from collections import deque
 from collections.abc import Callable
@@ -32,8 +32,8 @@ from ..kernels.layout import CHANNEL_UNITS, N_DOF
 
 DEFAULT_CONTROL_PERIOD = 1e-3  # [s]
 CONTROL_PERIOD_RANGE = (1e-4, 1.0)  # [s] the periods a controller may declare
-BUDGET_FRACTION = 0.5  # a controller may spend this fraction of its period per call, on average ...
-BUDGET_WINDOW = 50  # ... over this many calls (the first call after a reset is not counted)
+BUDGET_FRACTION = 0.5  # a controller's median call may take this fraction of its period ...
+BUDGET_WINDOW = 50  # ... over its last this many calls (the first call after a reset is not counted)
 MAX_CALL_SECONDS = 0.25  # [s] any one call longer than this (the live engine's stall limit) is an overrun
 
 
@@ -137,8 +137,13 @@ def held_torque_function(
 
 @dataclass
 class CallBudget:
-    """The time a controller may take (`BUDGET_FRACTION` of its period on average over `BUDGET_WINDOW`
-    calls, and at most `MAX_CALL_SECONDS` once); `overrun` says when it went over."""
+    """The time a controller may take: its median call over the last `BUDGET_WINDOW` calls at most
+    `BUDGET_FRACTION` of its period, and no call longer than `MAX_CALL_SECONDS`.
+
+    The median, not the mean: on a loaded machine the operating system now and then holds a thread
+    back for tens of milliseconds, which says nothing about the controller. `overrun` says when it
+    went over.
+    """
 
     period: float  # [s]
     calls: deque = field(default_factory=lambda: deque(maxlen=BUDGET_WINDOW))
@@ -166,10 +171,10 @@ class CallBudget:
         if last > MAX_CALL_SECONDS:
             return f"one call took {1e3 * last:.0f} ms (at most {1e3 * MAX_CALL_SECONDS:.0f} ms)"
         if len(self.calls) == BUDGET_WINDOW:
-            mean = math.fsum(self.calls) / BUDGET_WINDOW
-            if mean > BUDGET_FRACTION * self.period:
+            median = statistics.median(self.calls)
+            if median > BUDGET_FRACTION * self.period:
                 return (
-                    f"it took {1e3 * mean:.3g} ms per call over its last {BUDGET_WINDOW} calls, more than "
-                    f"{100 * BUDGET_FRACTION:.0f} % of its {1e3 * self.period:g} ms period"
+                    f"its calls took {1e3 * median:.3g} ms (median of its last {BUDGET_WINDOW}), more "
+                    f"than {100 * BUDGET_FRACTION:.0f} % of its {1e3 * self.period:g} ms control period"
                 )
         return None

@@ -7,6 +7,14 @@ torque and controller row the kernel produced. Changing the law starts the
 reference afresh at the arm; changing the target or the gains, or the arm's
 parameters, keeps it running from where it is (so a dragged target is
 followed smoothly).
+
+The Python controller of ``serve --controller FILE.py:NAME``
+(`octarm_app.core.user_controller.UserController`), if the command line gave
+one, is one more mode (`inputs.PYTHON_MODE`): the stepper calls it every
+``python_samples`` physics samples with the dragged target, holds its
+saturated torque in between, and switches it off (`switch_off`) when it
+fails. A browser only chooses the mode: the controller itself is fixed when
+the server starts.
 """
 
 from __future__ import annotations
@@ -17,14 +25,31 @@ import numpy as np
 
 from ..core.control import Controller, make_controller, new_state
 from ..core.model import tip_pose
+from ..core.user_controller import CallBudget, UserController
 from ..kernels import layout
-from .inputs import CONTROL_OMEGA, CONTROL_ZETA
+from .inputs import CONTROL_OMEGA, CONTROL_ZETA, PYTHON_MODE, InvalidCommandError
+
+
+def python_period_samples(user: UserController, physics_dt: float) -> int:
+    """Physics samples [of physics_dt s] per control period of ``user``; InvalidCommandError unless whole."""
+    samples = round(user.period / physics_dt)
+    if samples < 1 or abs(samples * physics_dt - user.period) > 1e-9 * user.period:
+        raise InvalidCommandError(
+            f"{user.label}: control_period = {user.period:g} s must be a whole number of the live "
+            f"engine's {1e3 * physics_dt:g} ms samples"
+        )
+    return samples
 
 
 class LiveControl:
     """The engine's controller; ``vector_for(controller)`` gives the kernel's vector for the current arm."""
 
-    def __init__(self, vector_for: Callable[[Controller], np.ndarray]) -> None:
+    def __init__(
+        self,
+        vector_for: Callable[[Controller], np.ndarray],
+        user: UserController | None = None,
+        python_samples: int = 1,
+    ) -> None:
         self._vector_for = vector_for
         self.controller: Controller | None = None
         self.gains = (CONTROL_OMEGA.default, CONTROL_ZETA.default)  # omega [rad/s], zeta
@@ -33,14 +58,28 @@ class LiveControl:
         self.row = np.full(layout.N_CONTROL_COLUMNS, np.nan)  # the kernel's last row
         self.last_tau = np.zeros(6)  # [N, N m^2] the torque held now
         self.ever = False  # a controller ran since the last reset
+        self.user = user  # the command line's Python controller, if any
+        self.python_samples = python_samples  # physics samples per call of it
+        self.python_on = False
+        self.python_target = (0.0, 0.0)  # [m] its tip target
+        self.python_needs_reset = False  # call its reset() before its next call
+        self.budget = CallBudget(user.period if user is not None else 1.0)
 
     @property
     def mode(self) -> str:
+        if self.python_on:
+            return PYTHON_MODE
         return "manual" if self.controller is None else self.controller.kind
+
+    @property
+    def driving(self) -> bool:
+        """A controller (a built-in law or the Python one) sets the torques, not the sliders."""
+        return self.python_on or self.controller is not None
 
     def start(self, controller: Controller | None) -> None:
         """Drive by ``controller`` (None: the sliders); its reference starts afresh at the arm."""
         self.controller = controller
+        self.python_on = False
         self.cstate = new_state()
         if controller is not None:
             self.gains = (controller.omega, controller.zeta)
@@ -60,28 +99,67 @@ class LiveControl:
 
     def reset(self, preset_controller: Controller | None, tau: np.ndarray) -> None:
         """A reset: a preset's own controller comes back, else the running one restarts."""
+        python = self.python_on and preset_controller is None
         self.start(preset_controller if preset_controller is not None else self.controller)
-        self.ever = self.controller is not None
+        if python:
+            self._start_python(self.python_target)
+        self.ever = self.driving
         self.row = np.full(layout.N_CONTROL_COLUMNS, np.nan)
         self.last_tau = np.array(tau, dtype=float)
 
     def choose(self, mode: str, q: np.ndarray) -> None:
-        """Switch to ``mode`` ("manual" or a law); a law switched on targets where the tip is."""
+        """Switch to ``mode`` ("manual", a law or the Python controller); a controller switched on
+        targets where the tip is, or where the one it replaces was aiming."""
         current = self.controller
-        if mode == "manual":
+        aim = self._aim(q)
+        if mode == PYTHON_MODE:
+            if self.user is None:
+                raise InvalidCommandError(
+                    "no Python controller was given: start the app with "
+                    "`octarm-app serve --controller FILE.py:NAME`"
+                )
+            self._start_python(aim)
+        elif mode == "manual":
             self.start(None)
         elif current is None:
-            x, z, _ = tip_pose(q)  # switching on moves nothing
             omega, zeta = self.gains
-            self.start(make_controller(mode, target=(x, z), omega=omega, zeta=zeta))
+            self.start(make_controller(mode, target=aim, omega=omega, zeta=zeta))
         elif mode == "tip_impedance" and current.q_target is not None:
-            x, z, _ = tip_pose(np.asarray(current.q_target))
-            self.start(current.replace(kind=mode, q_target=None, target=(x, z)))
+            self.start(current.replace(kind=mode, q_target=None, target=aim))
         else:
             self.start(current.replace(kind=mode))
 
+    def _aim(self, q: np.ndarray) -> tuple[float, float]:
+        """[m] where a controller switched on now should take the tip: the running one's target point,
+        else where the tip is (switching on moves nothing)."""
+        if self.python_on:
+            return self.python_target
+        current = self.controller
+        if current is not None and current.q_target is not None:
+            x, z, _ = tip_pose(np.asarray(current.q_target))
+            return (x, z)
+        if current is not None and current.target is not None:
+            return (float(current.target[0]), float(current.target[1]))
+        x, z, _ = tip_pose(q)
+        return (x, z)
+
+    def _start_python(self, target: tuple[float, float]) -> None:
+        self.start(None)
+        self.python_on = True
+        self.python_target = target
+        self.python_needs_reset = True
+        self.budget.restart()
+        self.ever = True
+
+    def switch_off(self) -> None:
+        """The Python controller failed: the sliders drive (the engine sets them to its last torque)."""
+        self.python_on = False
+
     def move_target(self, x: float, z: float) -> None:
         """A tip target at (x, z) [m]: it replaces a path or a joint set point."""
+        if self.python_on:
+            self.python_target = (x, z)
+            return
         assert self.controller is not None
         self.retune(self.controller.replace(target=(x, z), path=None, q_target=None))
 
@@ -92,6 +170,8 @@ class LiveControl:
 
     def target_at(self, t: float) -> tuple[float, float] | None:
         """The tip target at time t [s] (a joint set point's tip); None in manual."""
+        if self.python_on:
+            return self.python_target
         if self.controller is None:
             return None
         target = self.controller.target_at(t)

@@ -15,6 +15,7 @@ import threading
 
 import numpy as np
 
+from ..core.control import CONTROLLER_KINDS
 from ..core.limits import short_section, short_section_message
 from .commands import (
     Command,
@@ -79,7 +80,7 @@ class Dispatcher:
             case SetControlMode(mode=mode):
                 self._set_control_mode(mode)
             case SetTarget(x=x, z=z):
-                if s.control.controller is None:
+                if not s.control.driving:
                     raise InvalidCommandError("no controller is running: choose a control mode first")
                 s.control.move_target(x, z)
             case SetState(q=q, qd=qd):
@@ -138,12 +139,12 @@ class Dispatcher:
 
     def _set_control_mode(self, mode: str) -> None:
         s = self._state
-        if mode != "manual" and CONTROLLERS_COMPILING.is_set():
+        if mode in CONTROLLER_KINDS and CONTROLLERS_COMPILING.is_set():
             raise InvalidCommandError(
                 "the controllers are still being compiled (a first start only, 10-20 s); "
                 "choose the mode again in a moment"
             )
-        if mode == "manual" and s.control.controller is not None:
+        if mode == "manual" and s.control.driving:
             # The sliders take over the controller's last torques: the arm holds its pose. They
             # are drawn over the preset's torque limits, so this clip only guards their rounding.
             low, high = s.tau_bounds()

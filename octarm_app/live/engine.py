@@ -48,6 +48,7 @@ import numpy as np
 from ..core.checks import Diagnostics
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory
+from ..core.user_controller import UserController
 from .commands import (  # the command classes, re-exported: `engine.SetTau(...)` reads well
     COMMAND_TYPES,
     STEP_SECONDS,
@@ -129,7 +130,14 @@ MAX_PENDING_COMMANDS = 10_000  # posted but not yet applied; more is refused (a 
 class SimEngine:
     """One live simulation, shared by every viewer. Start with `start`, stop with `stop`."""
 
-    def __init__(self, preset: Preset, recorder_capacity: int = RECORDER_CAPACITY):
+    def __init__(
+        self,
+        preset: Preset,
+        recorder_capacity: int = RECORDER_CAPACITY,
+        controller: UserController | None = None,
+    ):
+        """``controller``: a Python controller (the command line's), offered as the "python" mode;
+        InvalidCommandError if its period is not a whole number of `PHYSICS_DT` samples."""
         # Re-entrant: a command applied under the lock refreshes the diagnostics, which take it too.
         self._lock = threading.RLock()
         self._applied = threading.Condition(self._lock)
@@ -141,7 +149,7 @@ class SimEngine:
         self._applied_seq = 0
         self.last_command_latency = math.nan  # [s] post -> apply, for benchmarks
         self._pacer = Pacer(PHYSICS_DT, MAX_LAG_SECONDS, MAX_STEPS_PER_TICK, RTF_WINDOW_SECONDS)
-        self._state = LiveState(preset, Recorder(recorder_capacity))
+        self._state = LiveState(preset, Recorder(recorder_capacity), controller)
         self._stepper = Stepper()
         self._diagnostics = DiagnosticsClock()
         self._dispatcher = Dispatcher(self._state, self._pacer, self._diagnostics, self._lock)
@@ -283,6 +291,9 @@ class SimEngine:
     def _integrate(self, n: int) -> int:
         """Advance up to n physics samples (`Stepper.advance`); pause with a message on failure."""
         tick = self._stepper.advance(self._state, n, self._lock, self._pacer)
+        if tick.notice is not None:
+            log.warning("%s", tick.notice)
+            self._notify(tick.notice, 0)  # no command caused it: every browser is told
         if tick.failure is not None:
             self._fail(tick.failure)
         return tick.advanced

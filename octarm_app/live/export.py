@@ -54,9 +54,18 @@ def session_info(state: LiveState) -> dict:
         "rejected_steps": state.steps_rejected,
         "status": state.failure or "ok",
         "live_inputs": describe(state.tau_inputs),
-        "controller": None if control.controller is None else control.controller.to_dict(),
+        "controller": _controller_now(state),
+        "python_controller": None if control.user is None else control.user.describe(),
         "controlled": control.ever,
     }
+
+
+def _controller_now(state: LiveState) -> dict | None:
+    """The controller driving at export time (its code is never recorded, only what names it)."""
+    control = state.control
+    if control.python_on and control.user is not None:
+        return control.user.describe()
+    return None if control.controller is None else control.controller.to_dict()
 
 
 def recorded_trajectory(state: LiveState) -> Trajectory:

@@ -140,7 +140,10 @@ def _vector(
 
 SPEED = NumberInput("speed", "speed factor [x real time]", "x", 0.1, 10.0, 0.1, 1.0)
 INPUT_SOURCE = ChoiceInput("input_source", "input source", ("sliders", "schedule"), "sliders")
-CONTROL_MODE = ChoiceInput("control_mode", "mode", ("manual", *CONTROLLER_KINDS), "manual")  # manual: sliders
+PYTHON_MODE = "python"  # the Python controller the command line named (``serve --controller``), if any
+CONTROL_MODE = ChoiceInput(
+    "control_mode", "mode", ("manual", *CONTROLLER_KINDS, PYTHON_MODE), "manual"
+)  # manual: the sliders
 CONTROL_OMEGA = NumberInput("omega", "bandwidth [rad/s]", "rad/s", *SAMPLED_OMEGA_RANGE, 0.5, DEFAULT_OMEGA)
 CONTROL_ZETA = NumberInput("zeta", "damping ratio", "1", *SAMPLED_ZETA_RANGE, 0.05, DEFAULT_ZETA)
 # The target may go anywhere the arm could ever be drawn; out-of-reach targets are the controller's to handle.

@@ -48,6 +48,7 @@ class Snapshot:
     target: tuple[float, float] | None = None  # [m] the tip target now (None: no controller)
     control: np.ndarray | None = None  # the controller's last row (`layout.CONTROL_COLUMNS`)
     controllers_compiling: bool = False  # `warm_up_controllers` is running (a first start)
+    python_controller: str | None = None  # ``FILE.py:NAME`` of the command line's Python controller, if any
 
 
 def snapshot_of(state: LiveState, pacer: Pacer, applied_seq: int, compiling: bool) -> Snapshot:
@@ -83,6 +84,7 @@ def snapshot_of(state: LiveState, pacer: Pacer, applied_seq: int, compiling: boo
         control_mode=control.mode,
         control_gains=control.gains,
         target=control.target_at(state.step * PHYSICS_DT),
-        control=None if control.controller is None else control.row.copy(),
+        control=control.row.copy() if control.driving else None,
         controllers_compiling=compiling,
+        python_controller=None if control.user is None else control.user.label,
     )

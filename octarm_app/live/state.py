@@ -21,7 +21,8 @@ from ..core.control import Controller, control_vector
 from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..kernels.layout import SAMPLE_T
-from .control import LiveControl
+from ..core.user_controller import UserController
+from .control import LiveControl, python_period_samples
 from .inputs import tau_inputs
 from .param_log import ParamLog
 from .recorder import Recorder, sample_rows
@@ -44,8 +45,11 @@ def input_source_for(preset: Preset) -> str:
 class LiveState:
     """One live simulation's state, at ``preset``'s initial state to begin with."""
 
-    def __init__(self, preset: Preset, recorder: Recorder) -> None:
+    def __init__(self, preset: Preset, recorder: Recorder, user: UserController | None = None) -> None:
+        """``user``: the command line's Python controller, one more control mode (`LiveControl`)."""
         self.recorder = recorder
+        self.user = user
+        self.python_samples = 1 if user is None else python_period_samples(user, PHYSICS_DT)
         self.running = False
         self.speed = 1.0  # paced speed factor (math.inf: unpaced)
         self.failure: str | None = None  # why the simulation paused itself, if it did
@@ -71,7 +75,7 @@ class LiveState:
         self.tau_sliders = preset.schedule(0.0)  # [N x3, N m^2 x3] the torque sliders' values
         self.tau_inputs = tau_inputs(preset.torque_limits, self.tau_sliders)  # the sliders' ranges
         self.preset_seq += 1
-        self.control = LiveControl(self.control_vector)
+        self.control = LiveControl(self.control_vector, self.user, self.python_samples)
         self.reset()
 
     def reset(self) -> None:
@@ -96,7 +100,7 @@ class LiveState:
 
     def current_tau(self) -> np.ndarray:
         """[N x3, N m^2 x3] the inputs acting now."""
-        if self.control.controller is not None:
+        if self.control.driving:
             return self.control.last_tau.copy()
         if self.input_source == "schedule":
             return self.preset.schedule(self.step * PHYSICS_DT)

@@ -11,6 +11,7 @@ for physics.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -18,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.control import held_torque_table
+from ..core.model import tip_pose
+from ..core.user_controller import ControllerFault, saturate
 from ..core.schedule import Schedule
 from ..core.trajectory import describe_status
 from ..kernels import control as kc
@@ -29,6 +32,7 @@ from .state import PHYSICS_DT, RECORD_EVERY, LiveState
 LIVE_RTOL = 1e-7  # relative tolerance of the live integrator
 LIVE_ATOL = 1e-9  # absolute tolerance [m, 1/m, m/s, 1/(m s)]
 MAX_STEPS_PER_TICK = 1000  # physics samples per tick at most (1 s of simulated time)
+_NO_BREAKS = np.empty(0)  # a held torque has no breakpoints inside its period
 
 
 def tick_step_budget(samples: int) -> int:
@@ -42,6 +46,7 @@ class TickResult:
 
     advanced: int  # physics samples advanced
     failure: str | None  # why the simulation must pause (the state left the model's domain)
+    notice: str | None = None  # the Python controller was switched off: why (for every browser)
 
 
 class Stepper:
@@ -76,10 +81,14 @@ class Stepper:
         out_y = self._out_y[: n + 1]
         out_tau = self._out_tau[: n + 1]
         control = state.control
-        out_ctrl = self._out_ctrl[: n + 1] if control.controller is not None else None
+        out_ctrl = self._out_ctrl[: n + 1] if control.driving else None
         h_min = ki.min_step(grid[-1])
         started = time.perf_counter()
-        if out_ctrl is None:
+        fault = None
+        if control.python_on:
+            assert out_ctrl is not None
+            written, status, fault = self._advance_python(state, grid, h_min, out_y, out_tau, out_ctrl)
+        elif out_ctrl is None:
             table, breaks = self._input_table(state)
             written, status = ki.dp54_advance(
                 state.y, grid, breaks, state.pvec, table, LIVE_RTOL, LIVE_ATOL,
@@ -114,12 +123,93 @@ class Stepper:
                     grid[keep], out_y[keep], out_tau[keep], None if out_ctrl is None else out_ctrl[keep]
                 )
             pacer.record(time.monotonic(), state.step * PHYSICS_DT)
+            notice = None if fault is None else self._switch_off(state, fault)
         if status == layout.STATUS_STEP_BUDGET and (written > 1 or state.partial_t is not None):
-            return TickResult(written - 1, None)  # progress was made; the next call carries on
+            return TickResult(written - 1, None, notice)  # progress was made; the next call carries on
         if status != layout.STATUS_OK:
             t_fail = (first + written) * PHYSICS_DT
-            return TickResult(written - 1, describe_status(status, t_fail, state.y, state.params))
-        return TickResult(written - 1, None)
+            return TickResult(written - 1, describe_status(status, t_fail, state.y, state.params), notice)
+        return TickResult(written - 1, None, notice)
+
+    def _advance_python(
+        self, state: LiveState, grid: np.ndarray, h_min: float, out_y, out_tau, out_ctrl
+    ) -> tuple[int, int, str | None]:
+        """Integrate ``grid`` under the Python controller: (samples written, status, fault or None).
+
+        It is called at every ``python_samples``-th physics sample (counted from the reset) with
+        the state there and the tip target, checked (`UserController.torque`, `CallBudget`) and
+        saturated at `Preset.torque_limits` like the built-in laws; its torque is held up to the
+        next call, each period one `kernels.integrators.dp54_advance` call (the torque jumps at
+        its ends). A fault stops the tick at the sample where it happened (the torque held
+        before it stays the last valid one).
+        """
+        control = state.control
+        user = control.user
+        assert user is not None
+        every = control.python_samples
+        n = grid.shape[0] - 1
+        first = state.step
+        out_y[0] = state.y
+        out_tau[0] = control.last_tau
+        out_ctrl[0] = control.row
+        tau, row = control.last_tau, control.row
+        total = np.zeros(3, dtype=np.int64)
+        budget = tick_step_budget(n)
+        j0, status = 0, layout.STATUS_OK
+        while j0 < n:
+            phase = (first + j0) % every
+            if phase == 0 and not (j0 == 0 and state.partial_t is not None):
+                try:
+                    tau, row = self._call_python(state, float(grid[j0]), out_y[j0])
+                except ControllerFault as exc:
+                    self._stats[:] = total
+                    return j0 + 1, layout.STATUS_OK, str(exc)
+                out_tau[j0], out_ctrl[j0] = tau, row
+            j1 = min(n, j0 + every - phase)
+            got, status = ki.dp54_advance(
+                out_y[j0].copy(), grid[j0 : j1 + 1], _NO_BREAKS, state.pvec, Schedule.constant(tau).table,
+                LIVE_RTOL, LIVE_ATOL, state.step_size, h_min, budget - total[0] - total[1], out_y[j0:],
+                out_tau[j0:], self._stats, self._last,
+            )  # fmt: skip
+            out_ctrl[j0 : j0 + got] = row
+            total += self._stats
+            if status != layout.STATUS_OK:
+                self._stats[:] = total
+                return j0 + got, status, None
+            j0 = j1
+        self._stats[:] = total
+        return n + 1, status, None
+
+    def _call_python(self, state: LiveState, t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One call of the Python controller at time t [s], state y: (saturated torque, its row)."""
+        control = state.control
+        user = control.user
+        assert user is not None
+        if control.python_needs_reset:
+            control.python_needs_reset = False
+            user.reset()
+        target = control.python_target
+        raw = control.budget.timed(lambda: user.torque(t, y[:6], y[6:], target))
+        tau, saturated = saturate(raw, state.preset.torque_limits)
+        row = np.full(layout.N_CONTROL_COLUMNS, np.nan)
+        x, z, _ = tip_pose(y[:6])
+        row[layout.K_TARGET] = target
+        row[layout.K_TIP_ERROR] = math.hypot(target[0] - x, target[1] - z)
+        row[layout.K_SATURATED] = 1.0 if saturated else 0.0
+        return tau, row
+
+    def _switch_off(self, state: LiveState, fault: str) -> str:
+        """Manual mode after a fault (call under the lock): the sliders hold the last valid torque."""
+        control = state.control
+        label = control.user.label if control.user is not None else "the Python controller"
+        low, high = state.tau_bounds()
+        state.tau_sliders[:] = np.clip(control.last_tau, low, high)
+        control.switch_off()
+        state.event("control mode", mode="manual", reason=f"{label}: {fault}")
+        return (
+            f"Python controller {label} switched off at t = {state.t:.3f} s: {fault}. "
+            "Manual mode: the torque sliders hold its last torque."
+        )
 
     def _input_table(self, state: LiveState) -> tuple[np.ndarray, np.ndarray]:
         """The schedule table the kernel evaluates, and its breakpoints (kept until the inputs change)."""
