@@ -37,6 +37,7 @@ from ..live.inputs import (
     INPUT_SOURCE,
     MASS,
     MASS_DISTRIBUTION,
+    PYTHON_MODE,
     RADIUS,
     SPEED,
     VECTOR_INPUTS,
@@ -51,9 +52,19 @@ log = logging.getLogger(__name__)
 QUIET_SECONDS = 0.15  # [s] without edits before a widget is set back to the engine's value
 RUN_BUTTONS = ("Play", "Pause", "Step 10 ms", "Reset")
 INPUT_SOURCE_LABELS = {"sliders": "sliders", "schedule": "preset schedule"}
-CONTROL_MODE_LABELS = {"manual": "manual (torque sliders)", **CONTROLLER_LABELS}
+CONTROL_MODE_LABELS = {"manual": "manual (torque sliders)", **CONTROLLER_LABELS, PYTHON_MODE: "Python"}
 assert tuple(CONTROL_MODE_LABELS) == CONTROL_MODE.options
 MAX_TRACKED_COMMANDS = 4096  # command sequence numbers remembered to route notices to their sender
+
+
+def mode_labels_for(python_controller: str | None) -> dict[str, str]:
+    """The Control folder's modes and their labels; the Python one only with a controller (its label)."""
+    labels = dict(CONTROL_MODE_LABELS)
+    if python_controller is None:
+        del labels[PYTHON_MODE]
+    else:
+        labels[PYTHON_MODE] = f"Python: {python_controller}"
+    return labels
 
 
 @dataclass
@@ -106,15 +117,15 @@ class ControlPanel:
             )
         with gui.add_folder("Control"):
             self.control_status = gui.add_markdown("")
+            # The Python mode is offered only when the command line named a controller file.
+            mode_labels = mode_labels_for(snap.python_controller)
             self.control_mode = gui.add_dropdown(
-                CONTROL_MODE.label,
-                tuple(CONTROL_MODE_LABELS.values()),
-                initial_value=CONTROL_MODE_LABELS["manual"],
+                CONTROL_MODE.label, tuple(mode_labels.values()), initial_value=mode_labels["manual"]
             )
-            by_mode_label = {v: k for k, v in CONTROL_MODE_LABELS.items()}
+            by_mode_label = {v: k for k, v in mode_labels.items()}
             self._bind(
                 self.control_mode,
-                lambda s: CONTROL_MODE_LABELS[s.control_mode],
+                lambda s: mode_labels[s.control_mode],
                 lambda v: eng.SetControlMode(by_mode_label.get(v, v) if isinstance(v, str) else repr(v)),
             )
             self.omega = self._slider(

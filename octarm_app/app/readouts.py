@@ -7,6 +7,7 @@ import math
 from ..core.control import CONTROLLER_LABELS
 from ..kernels.layout import K_OUT_OF_REACH, K_SATURATED, K_TIP_ERROR
 from ..live.engine import PHYSICS_DT, RECORD_EVERY, Snapshot
+from ..live.inputs import PYTHON_MODE
 
 
 def _vec(values, fmt: str = "{:+.4f}") -> str:
@@ -66,6 +67,8 @@ def format_control(snap: Snapshot) -> str:
             return "**Manual**: the torque sliders drive the arm. Compiling the controllers (first start)..."
         return "**Manual**: the torque sliders drive the arm. Choose a mode to control the tip."
     name = CONTROLLER_LABELS.get(snap.control_mode, snap.control_mode)
+    if snap.control_mode == PYTHON_MODE:
+        name = f"Python controller {snap.python_controller}"
     x, z = snap.target
     line = f"**{name}**: target ({x:+.4f}, {z:+.4f}) m"
     error = float(snap.control[K_TIP_ERROR])

@@ -24,6 +24,7 @@ import numpy as np
 import viser
 
 from ..core.preset import Preset
+from ..core.user_controller import UserController
 from ..io.presets import DEFAULT_PRESET, PresetError, list_presets, load_preset
 from ..kernels.layout import (
     CHANNEL_NAMES,
@@ -152,8 +153,10 @@ class ArmApp:
                 client.add_notification(
                     "Not applied", snap.notice or "", color="yellow", auto_close_seconds=8.0
                 )
-            else:
-                self._broadcast("Not applied", snap.notice or "", "yellow")
+            else:  # no browser's command caused it (e.g. the Python controller was switched off)
+                self._broadcast(
+                    "Not applied" if snap.notice_command else "Notice", snap.notice or "", "yellow"
+                )
         self.controls.reconcile(snap)
         return snap
 
@@ -293,6 +296,7 @@ def serve(
     paused: bool = False,
     stop: threading.Event | None = None,
     on_ready=None,
+    controller: UserController | None = None,
 ) -> None:
     """Run the browser app until Ctrl-C, SIGTERM, or until ``stop`` is set.
 
@@ -304,6 +308,8 @@ def serve(
         lie within the app's declared inputs (`octarm_app.live.inputs`).
     paused: start with the simulation paused (default: it plays at once).
     on_ready: called with the bound URL once the arm is live (tests use it).
+    controller: a Python controller (loaded from the command line's ``--controller``), offered as
+        one more mode of the Control folder.
     """
     loaded = load_preset(preset)
     try:
@@ -340,7 +346,7 @@ def serve(
         if seconds is None:
             return
         panel.remove()
-        engine = eng.SimEngine(loaded)
+        engine = eng.SimEngine(loaded, controller=controller)
         app = ArmApp(server, engine, app_presets(loaded))
         engine.start()
         if not with_controllers:

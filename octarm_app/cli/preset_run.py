@@ -8,7 +8,7 @@ import sys
 from ..core.model import tip_pose
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory
-from ..core.user_controller import ControllerFault, UserController, held_torque_function
+from ..core.user_controller import ControllerError, UserController, held_torque_function
 from ..io.presets import METHODS
 from ..sim.simulate import SimulationError, simulate, simulate_preset
 from .common import UsageError, positive_number
@@ -82,7 +82,9 @@ def run_preset(
         progress.close()
 
 
-def user_controlled_run(preset: Preset, controller: UserController, *, t_end, dt, method, progress) -> Trajectory:
+def user_controlled_run(
+    preset: Preset, controller: UserController, *, t_end, dt, method, progress
+) -> Trajectory:
     """The preset's arm driven by a Python controller at its period, saturated at `Preset.torque_limits`.
 
     Its tip target is the preset controller's (a point or a path in time), else where the tip starts.
@@ -102,7 +104,7 @@ def user_controlled_run(preset: Preset, controller: UserController, *, t_end, dt
 
     try:
         controller.reset()
-    except ControllerFault as exc:
+    except ControllerError as exc:
         raise ValueError(f"controller {controller.label}: {exc}") from None
     traj = simulate(
         preset.params,

@@ -5,8 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..io.controller_file import ControllerFileError, load_controller
 from ..io.presets import DEFAULT_PRESET
+from ..live.control import python_period_samples
 from ..live.inputs import InvalidCommandError, check_preset_fits
+from ..live.state import PHYSICS_DT
 from .common import EXIT_FAIL, EXIT_OK, PROG, UsageError, load, port_number
 
 
@@ -26,6 +29,13 @@ def add_serve_options(p: argparse.ArgumentParser, suppress: bool) -> None:
         help=f"preset name or .toml path to start with (default {DEFAULT_PRESET})",
     )
     p.add_argument(
+        "--controller",
+        metavar="FILE.py:NAME",
+        default=default(None),
+        help="offer the Python controller NAME(t, q, qd, target) -> tau of FILE.py as a control mode "
+        "(docs/control.md, 'Your own controller'); only the command line can name a file",
+    )
+    p.add_argument(
         "--paused",
         action="store_true",
         default=default(False),
@@ -43,6 +53,13 @@ def run(args: argparse.Namespace) -> int:
         check_preset_fits(load(args.preset))
     except InvalidCommandError as exc:
         raise UsageError(str(exc)) from None
+    controller = None
+    if args.controller is not None:
+        try:
+            controller = load_controller(args.controller)
+            python_period_samples(controller, PHYSICS_DT)
+        except (ControllerFileError, InvalidCommandError) as exc:
+            raise UsageError(str(exc)) from None
     try:
         # deferred: the UI (viser and its web client) loads only for `serve`, never for a headless run
         from octarm_app.app import serve
@@ -50,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{PROG}: the browser app is not available: {exc}", file=sys.stderr)
         return EXIT_FAIL
     try:
-        serve(host=args.host, port=args.port, preset=args.preset, paused=args.paused)
+        serve(host=args.host, port=args.port, preset=args.preset, paused=args.paused, controller=controller)
     except KeyboardInterrupt:
         print(f"{PROG}: stopped", file=sys.stderr)
     return EXIT_OK

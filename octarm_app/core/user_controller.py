@@ -13,7 +13,7 @@ of the built-in laws (`kernels.control.saturate`).
 `octarm_app.io.controller_file` loads one from a file the command line names;
 `simulate` runs it through `held_torque_function`, the live engine through
 `UserController.torque` and `CallBudget`. Anything wrong with an output (an
-exception, a wrong shape, a non-finite entry) raises `ControllerFault`, whose
+exception, a wrong shape, a non-finite entry) raises `ControllerError`, whose
 message names what went wrong.
 """
 
@@ -37,7 +37,7 @@ BUDGET_WINDOW = 50  # ... over its last this many calls (the first call after a 
 MAX_CALL_SECONDS = 0.25  # [s] any one call longer than this (the live engine's stall limit) is an overrun
 
 
-class ControllerFault(Exception):
+class ControllerError(Exception):
     """A user controller's call failed: the message says how (for the notice that switches it off)."""
 
 
@@ -74,38 +74,38 @@ class UserController:
         return {"kind": "python", "file": self.file, "name": self.name, "control_period": self.period}
 
     def reset(self) -> None:
-        """Call its ``reset()`` if it has one; ControllerFault if that raises."""
+        """Call its ``reset()`` if it has one; ControllerError if that raises."""
         if self.resets:
             try:
                 self.function.reset()  # pyright: ignore[reportFunctionMemberAccess]
             except Exception as exc:
-                raise ControllerFault(f"reset() raised {type(exc).__name__}: {exc}") from exc
+                raise ControllerError(f"reset() raised {type(exc).__name__}: {exc}") from exc
 
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray, target: tuple[float, float]) -> np.ndarray:
         """Its torque [N x3, N m^2 x3] at time t [s] and state (q, qd) with this tip target [m].
 
-        It gets copies (it cannot change the simulation's state); raises ControllerFault if it
+        It gets copies (it cannot change the simulation's state); raises ControllerError if it
         raises, or returns anything but 6 finite numbers.
         """
         try:
             raw = self.function(float(t), q.copy(), qd.copy(), (float(target[0]), float(target[1])))
         except Exception as exc:
-            raise ControllerFault(f"it raised {type(exc).__name__}: {exc}") from exc
+            raise ControllerError(f"it raised {type(exc).__name__}: {exc}") from exc
         return checked_torque(raw)
 
 
 def checked_torque(raw: object) -> np.ndarray:
-    """``raw`` as 6 finite floats, or ControllerFault saying what it was."""
+    """``raw`` as 6 finite floats, or ControllerError saying what it was."""
     try:
         tau = np.array(raw, dtype=float)
     except (TypeError, ValueError):
-        raise ControllerFault(f"it returned {type(raw).__name__}, not 6 numbers") from None
+        raise ControllerError(f"it returned {type(raw).__name__}, not 6 numbers") from None
     if tau.shape != (N_DOF,):
-        raise ControllerFault(f"it returned an array of shape {tau.shape}, not 6 torques (shape (6,))")
+        raise ControllerError(f"it returned an array of shape {tau.shape}, not 6 torques (shape (6,))")
     bad = np.flatnonzero(~np.isfinite(tau))
     if bad.size:
         j = int(bad[0])
-        raise ControllerFault(f"it returned a non-finite torque: tau_{j + 1} = {tau[j]} {CHANNEL_UNITS[j]}")
+        raise ControllerError(f"it returned a non-finite torque: tau_{j + 1} = {tau[j]} {CHANNEL_UNITS[j]}")
     return tau
 
 
@@ -127,7 +127,7 @@ def held_torque_function(
     def tau(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         try:
             raw = controller.torque(t, q, qd, target_at(t))
-        except ControllerFault as exc:
+        except ControllerError as exc:
             raise ValueError(f"controller {controller.label} at t = {t:.6g} s: {exc}") from None
         return saturate(raw, limits)[0]
 
@@ -154,7 +154,7 @@ class CallBudget:
         self.skip_next = True
 
     def timed(self, call: Callable[[], np.ndarray]) -> np.ndarray:
-        """Run ``call`` and count its wall time; ControllerFault if the budget is overrun."""
+        """Run ``call`` and count its wall time; ControllerError if the budget is overrun."""
         started = time.perf_counter()
         out = call()
         seconds = time.perf_counter() - started
@@ -164,7 +164,7 @@ class CallBudget:
         self.calls.append(seconds)
         problem = self.overrun(seconds)
         if problem is not None:
-            raise ControllerFault(problem)
+            raise ControllerError(problem)
         return out
 
     def overrun(self, last: float) -> str | None:

@@ -31,7 +31,9 @@ def split_spec(spec: str) -> tuple[Path, str]:
     """``FILE.py:NAME`` as (path, NAME); ControllerFileError if it is not of that form."""
     path, sep, name = spec.rpartition(":")
     if not sep or not path or not name:
-        raise ControllerFileError(f"--controller {spec!r}: expected FILE.py:NAME (e.g. pd_controller.py:tip_pd)")
+        raise ControllerFileError(
+            f"--controller {spec!r}: expected FILE.py:NAME (e.g. pd_controller.py:tip_pd)"
+        )
     if not name.isidentifier():
         raise ControllerFileError(f"--controller {spec!r}: {name!r} is not a Python name")
     return Path(path), name
@@ -60,7 +62,8 @@ def load_controller(spec: str) -> UserController:
     obj = getattr(module, name)
     if inspect.isclass(obj):
         raise ControllerFileError(
-            f"{path}:{name} is a class; make an instance in the file (e.g. controller = {name}()) and name that"
+            f"{path}:{name} is a class; make an instance in the file "
+            f"(e.g. controller = {name}()) and name that"
         )
     if not callable(obj):
         raise ControllerFileError(

@@ -20,8 +20,8 @@ from ..core.checks import Diagnostics
 from ..core.control import Controller, control_vector
 from ..core.params import ArmParams
 from ..core.preset import Preset
-from ..kernels.layout import SAMPLE_T
 from ..core.user_controller import UserController
+from ..kernels.layout import SAMPLE_T
 from .control import LiveControl, python_period_samples
 from .inputs import tau_inputs
 from .param_log import ParamLog

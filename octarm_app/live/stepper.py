@@ -20,9 +20,9 @@ import numpy as np
 
 from ..core.control import held_torque_table
 from ..core.model import tip_pose
-from ..core.user_controller import ControllerFault, saturate
 from ..core.schedule import Schedule
 from ..core.trajectory import describe_status
+from ..core.user_controller import ControllerError, saturate
 from ..kernels import control as kc
 from ..kernels import integrators as ki
 from ..kernels import layout
@@ -161,7 +161,7 @@ class Stepper:
             if phase == 0 and not (j0 == 0 and state.partial_t is not None):
                 try:
                     tau, row = self._call_python(state, float(grid[j0]), out_y[j0])
-                except ControllerFault as exc:
+                except ControllerError as exc:
                     self._stats[:] = total
                     return j0 + 1, layout.STATUS_OK, str(exc)
                 out_tau[j0], out_ctrl[j0] = tau, row
