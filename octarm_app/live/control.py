@@ -63,6 +63,7 @@ class LiveControl:
         self.python_on = False
         self.python_target = (0.0, 0.0)  # [m] its tip target
         self.python_needs_reset = False  # call its reset() before its next call
+        self.python_called_step = -1  # the physics sample it was last called at
         self.budget = CallBudget(user.period if user is not None else 1.0)
 
     @property
@@ -148,8 +149,16 @@ class LiveControl:
         self.python_on = True
         self.python_target = target
         self.python_needs_reset = True
+        self.python_called_step = -1
         self.budget.restart()
         self.ever = True
+
+    def restart(self) -> None:
+        """The arm was put in a new state: the running controller starts afresh there."""
+        if self.python_on:
+            self._start_python(self.python_target)
+        else:
+            self.start(self.controller)
 
     def switch_off(self) -> None:
         """The Python controller failed: the sliders drive (the engine sets them to its last torque)."""

@@ -161,7 +161,7 @@ class Dispatcher:
         s.y = np.array(q + qd, dtype=float)
         s.partial_t = None
         s.failure = None
-        s.control.start(s.control.controller)  # the reference restarts at the new state
+        s.control.restart()  # the reference (or the Python controller) restarts at the new state
         # Recorded from the next sample on (a sample now could repeat the last one's time).
         s.event("state set", q=list(q), qd=list(qd))
         self._diagnostics.update(s, self._lock, force=True)

@@ -156,16 +156,20 @@ class Stepper:
         total = np.zeros(3, dtype=np.int64)
         budget = tick_step_budget(n)
         j0, status = 0, layout.STATUS_OK
-        while j0 < n:
-            phase = (first + j0) % every
-            if phase == 0 and not (j0 == 0 and state.partial_t is not None):
+        while True:
+            step = first + j0
+            due = step % every == 0 and control.python_called_step != step
+            if due and not (j0 == 0 and state.partial_t is not None):
                 try:
                     tau, row = self._call_python(state, float(grid[j0]), out_y[j0])
                 except ControllerError as exc:
                     self._stats[:] = total
                     return j0 + 1, layout.STATUS_OK, str(exc)
+                control.python_called_step = step
                 out_tau[j0], out_ctrl[j0] = tau, row
-            j1 = min(n, j0 + every - phase)
+            if j0 == n:  # a tick ending on a control instant calls it there, like `simulate`'s last sample
+                break
+            j1 = min(n, j0 + every - step % every)
             got, status = ki.dp54_advance(
                 out_y[j0].copy(), grid[j0 : j1 + 1], _NO_BREAKS, state.pvec, Schedule.constant(tau).table,
                 LIVE_RTOL, LIVE_ATOL, state.step_size, h_min, budget - total[0] - total[1], out_y[j0:],
