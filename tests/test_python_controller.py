@@ -12,7 +12,7 @@ import pytest
 
 from octarm_app import cli, simulate
 from octarm_app.core.model import tip_pose
-from octarm_app.core.schedule import Schedule
+from octarm_app.core.schedule import Schedule, constant_table
 from octarm_app.core.user_controller import (
     BUDGET_FRACTION,
     BUDGET_WINDOW,
@@ -162,14 +162,16 @@ def write(tmp_path: Path, text: str, name: str = "ctl.py") -> Path:
 BAD_FILES = {
     "no_name": ("def other(t, q, qd, target):\n    return [0] * 6\n", "has no 'law'.*other"),
     "not_callable": ("law = 3\n", "is a int, not callable"),
-    "a_class": ("class law:\n    def __call__(self, t, q, qd, target):\n        return [0] * 6\n", "is a class"),
+    "a_class": ("class law:\n    def __call__(self, t, q, qd, target):\n        return [0] * 6\n",
+                "is a class"),
     "raises": ("raise RuntimeError('no hardware')\n", "importing it raised RuntimeError: no hardware"),
     "syntax": ("def law(:\n", "importing it raised SyntaxError"),
     "period_small": ("def law(t, q, qd, target):\n    return [0] * 6\nlaw.control_period = 1e-5\n",
                      r"control_period must be a number of seconds in \[0.0001, 1\]"),
     "period_text": ("def law(t, q, qd, target):\n    return [0] * 6\nlaw.control_period = '1 ms'\n",
                     "control_period must be a number"),
-    "reset_not_callable": ("class C:\n    reset = 1\n    def __call__(self, *a):\n        return [0] * 6\nlaw = C()\n",
+    "reset_not_callable": ("class C:\n    reset = 1\n    def __call__(self, *a):\n        return [0] * 6\n"
+                           "law = C()\n",
                            "reset is not callable"),
 }  # fmt: skip
 
@@ -280,3 +282,14 @@ def test_simulate_with_the_example_reaches_the_preset_target(tmp_path):
     target = load_preset("control_tip_setpoint").controller.target  # pyright: ignore[reportOptionalMemberAccess]
     x, z, _ = tip_pose([columns[name][-1] for name in STATE_NAMES])
     assert math.hypot(x - target[0], z - target[1]) < 1e-3
+
+
+def test_the_held_torque_table_is_the_constant_schedule_table():
+    """The table a control step holds is, entry for entry, `Schedule.constant`'s (zeros left out)."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        tau = rng.normal(size=6) * (rng.random(6) < 0.6)
+        tau[rng.random(6) < 0.1] = -0.0
+        expected = Schedule.constant(tau).table
+        got = constant_table(tau)
+        assert got.shape == expected.shape and np.array_equal(got, expected) and not got.flags.writeable

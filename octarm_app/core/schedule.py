@@ -201,3 +201,17 @@ class Schedule:
         if unknown:
             raise ValueError(f"unknown channel(s) {sorted(unknown)}; allowed: {CHANNEL_NAMES}")
         return cls(tuple(tuple(Segment(**seg) for seg in data.get(name, ())) for name in CHANNEL_NAMES))
+
+
+_CONSTANT_ROW = np.array(Segment("constant", 0.0).row(0), dtype=float)
+
+
+def constant_table(tau: np.ndarray) -> np.ndarray:
+    """``Schedule.constant(tau).table`` for 6 finite torques already checked, without building the
+    Schedule (a few microseconds instead of ~30): the table of a torque held over one control step."""
+    channels = np.flatnonzero(tau)
+    table = np.repeat(_CONSTANT_ROW[None, :], channels.size, axis=0)
+    table[:, layout.COL_CHANNEL] = channels
+    table[:, layout.COL_VALUE] = tau[channels]
+    table.setflags(write=False)
+    return table

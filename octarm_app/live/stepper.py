@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.control import held_torque_table
 from ..core.model import tip_pose
-from ..core.schedule import Schedule
+from ..core.schedule import Schedule, constant_table
 from ..core.trajectory import describe_status
 from ..core.user_controller import ControllerError, saturate
 from ..kernels import control as kc
@@ -171,7 +171,7 @@ class Stepper:
                 break
             j1 = min(n, j0 + every - step % every)
             got, status = ki.dp54_advance(
-                out_y[j0].copy(), grid[j0 : j1 + 1], _NO_BREAKS, state.pvec, Schedule.constant(tau).table,
+                out_y[j0].copy(), grid[j0 : j1 + 1], _NO_BREAKS, state.pvec, constant_table(tau),
                 LIVE_RTOL, LIVE_ATOL, state.step_size, h_min, budget - total[0] - total[1], out_y[j0:],
                 out_tau[j0:], self._stats, self._last,
             )  # fmt: skip

@@ -16,7 +16,7 @@ import numpy as np
 from ..core.control import Controller, control_vector, held_torque_table, new_state
 from ..core.model import vector6
 from ..core.params import ArmParams
-from ..core.schedule import Schedule
+from ..core.schedule import constant_table
 from ..core.trajectory import SimulationError, Trajectory, describe_status
 from ..kernels import control as kc
 from ..kernels import integrators as ki
@@ -113,7 +113,7 @@ def run_callable(
         b = min(a + every, n - 1)
         y = out_y[a].copy()
         tau_held = vector6(f"tau({t_grid[a]:.6g} s)", schedule(t_grid[a], y[:6].copy(), y[6:].copy()))
-        table = Schedule.constant(tau_held).table
+        table = constant_table(tau_held)  # = Schedule.constant(tau_held).table
         got, status, piece_y, piece_tau, piece_stats = run_schedule(
             method, y, t_grid[a : b + 1], table, no_breaks, pvec, rtol, atol, max_steps, None
         )
