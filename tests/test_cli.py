@@ -100,7 +100,9 @@ def fake_app(monkeypatch):
     calls = ServeCalls()
     module = types.ModuleType("octarm_app.app")
 
-    def serve(host: str = "127.0.0.1", port: int = 8080, preset: str = DEFAULT_PRESET, *, paused) -> None:
+    def serve(
+        host: str = "127.0.0.1", port: int = 8080, preset: str = DEFAULT_PRESET, *, paused, controller=None
+    ) -> None:
         calls.append((host, port, preset))
         calls.paused.append(paused)
 

@@ -293,3 +293,42 @@ def test_the_held_torque_table_is_the_constant_schedule_table():
         expected = Schedule.constant(tau).table
         got = constant_table(tau)
         assert got.shape == expected.shape and np.array_equal(got, expected) and not got.flags.writeable
+
+
+@pytest.fixture
+def fake_serve(monkeypatch):
+    """`octarm_app.app.serve` replaced: what the command line hands it, without a server."""
+    import sys
+    import types
+
+    given: list = []
+    module = types.ModuleType("octarm_app.app")
+    module.serve = lambda **kw: given.append(kw)  # pyright: ignore[reportAttributeAccessIssue]
+    monkeypatch.setitem(sys.modules, "octarm_app.app", module)
+    return given
+
+
+def test_serve_hands_the_loaded_controller_to_the_app(fake_serve):
+    assert cli.main(["serve", "--controller", f"{EXAMPLE}:tip_pd", "--port", "0"]) == 0
+    controller = fake_serve[0]["controller"]
+    assert isinstance(controller, UserController) and controller.label == "pd_controller.py:tip_pd"
+    assert cli.main(["--controller", f"{EXAMPLE}:tip_pd"]) == 0  # before the command word too
+    assert fake_serve[1]["controller"].label == "pd_controller.py:tip_pd"
+    assert cli.main(["serve"]) == 0 and fake_serve[2]["controller"] is None
+
+
+@pytest.mark.parametrize(
+    ("body", "spec", "message"),
+    [
+        ("law = 3\n", "missing.py:law", "no such file"),
+        ("law = 3\n", "ctl.py:other", "has no 'other'"),
+        ("law = 3\n", "ctl.py:law", "is a int, not callable"),
+        ("def law(*a):\n    return [0] * 6\nlaw.control_period = 0.0025\n", "ctl.py:law",
+         r"control_period = 0.0025 s must be a whole number of the live engine's 1 ms samples"),
+    ],
+)  # fmt: skip
+def test_serve_controller_errors_exit_2_before_serving(tmp_path, capsys, fake_serve, body, spec, message):
+    write(tmp_path, body)
+    assert cli.main(["serve", "--controller", str(tmp_path / spec)]) == 2
+    assert message in capsys.readouterr().err
+    assert fake_serve == []
