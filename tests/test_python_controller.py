@@ -136,7 +136,8 @@ def test_budget_uses_the_median_so_one_stall_is_not_an_overrun():
     assert budget.overrun(40 * period) is None
     budget.calls.extend([(BUDGET_FRACTION + 0.1) * period] * BUDGET_WINDOW)
     assert "median" in (budget.overrun(0.0) or "")
-    assert "one call took 300 ms" in (budget.overrun(0.3) or "")
+    assert CallBudget(period).overrun(0.5) is None  # half a second once: a stall, not the controller
+    assert "one call took 1500 ms (at most 1000 ms)" in (CallBudget(period).overrun(1.5) or "")
 
 
 def test_a_controller_gets_copies_of_the_state():

@@ -34,7 +34,7 @@ DEFAULT_CONTROL_PERIOD = 1e-3  # [s]
 CONTROL_PERIOD_RANGE = (1e-4, 1.0)  # [s] the periods a controller may declare
 BUDGET_FRACTION = 0.5  # a controller's median call may take this fraction of its period ...
 BUDGET_WINDOW = 50  # ... over its last this many calls (the first call after a reset is not counted)
-MAX_CALL_SECONDS = 0.25  # [s] any one call longer than this (the live engine's stall limit) is an overrun
+MAX_CALL_SECONDS = 1.0  # [s] any one call longer than this is an overrun (it stalled the engine)
 
 
 class ControllerError(Exception):
@@ -140,9 +140,11 @@ class CallBudget:
     """The time a controller may take: its median call over the last `BUDGET_WINDOW` calls at most
     `BUDGET_FRACTION` of its period, and no call longer than `MAX_CALL_SECONDS`.
 
-    The median, not the mean: on a loaded machine the operating system now and then holds a thread
-    back for tens of milliseconds, which says nothing about the controller. `overrun` says when it
-    went over.
+    The median, not the mean, and a generous limit for one call: on a loaded machine the operating
+    system and the other threads wanting the GIL (the web server, the scene publisher) now and then
+    hold the engine thread back, for tens and once for hundreds of milliseconds (454 ms seen with
+    Chromium rendering in software on the same 2 cores), which says nothing about the controller.
+    `overrun` says when it went over.
     """
 
     period: float  # [s]
