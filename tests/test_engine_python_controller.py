@@ -184,7 +184,7 @@ def test_a_slower_period_holds_the_torque_between_calls(running, tmp_path):
     )
     controller = load_controller(f"{path}:law")
     engine = running(controller)
-    apply(engine, eng.SetControlMode(PYTHON_MODE), eng.Step(0.1))
+    apply(engine, eng.SetControlMode(PYTHON_MODE), *[eng.Step(0.013)] * 8)  # ticks that end mid-period
     calls = controller.function.__globals__["calls"]
     np.testing.assert_allclose(np.diff(calls), 0.005, rtol=0, atol=1e-12)
     tau3 = engine.trajectory().tau[:, 2]  # recorded at 200 Hz: one row per 5 ms period
