@@ -66,7 +66,7 @@ HOSTILE_STRINGS = ["evil", "\x00", "../../etc/passwd", "/etc/passwd", "", "A" * 
 class AppProcess:
     """``python -m octarm_app --port 0`` with its output captured to ``log_path``."""
 
-    def __init__(self, log_path: Path):
+    def __init__(self, log_path: Path, extra_args: tuple[str, ...] = ()):
         self.log_path = log_path
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         # Where the server's octarm_app lives (the same interpreter, environment and directory).
@@ -83,7 +83,7 @@ class AppProcess:
         assert where.returncode == 0 and self.app_dir.is_dir(), f"cannot import octarm_app: {where.stderr}"
         self._log = open(log_path, "wb")  # noqa: SIM115 (closed by stop)
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "octarm_app", "--port", "0"],
+            [sys.executable, "-m", "octarm_app", "--port", "0", *extra_args],
             stdout=self._log,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
@@ -130,7 +130,12 @@ def _app_is_up(client: ViserClient) -> bool:
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
     """The running app, plus ``baseline``: every input as the server first published it."""
-    process = AppProcess(tmp_path_factory.mktemp("hostile") / "server.log")
+    yield from app_with_baseline(tmp_path_factory.mktemp("hostile") / "server.log")
+
+
+def app_with_baseline(log_path: Path, extra_args: tuple[str, ...] = ()):
+    """`AppProcess` (``extra_args`` on its command line) with its ``baseline``; stopped after."""
+    process = AppProcess(log_path, extra_args)
     try:
         with ViserClient(process.url, timeout=60.0) as fresh:
             up = fresh.wait_for(lambda: _app_is_up(fresh), STARTUP_SECONDS)
