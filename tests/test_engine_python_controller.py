@@ -7,6 +7,7 @@ import collections.abc
 import dataclasses
 import math
 import textwrap
+import time
 import typing
 from pathlib import Path
 
@@ -211,3 +212,33 @@ def test_no_command_or_choice_carries_a_path_or_code():
     for forged in ("docs/pd_controller.py:tip_pd", "python:evil.py", "__import__('os')", "Python"):
         with pytest.raises(InvalidCommandError, match="control_mode must be one of"):
             eng.SetControlMode(forged)
+
+
+@pytest.mark.slow
+def test_box_corners_under_the_python_controller_have_no_numerical_failure():
+    """The box test's corners (tests/test_engine_box.py) with the example driving: its torque saturated
+    at the sliders' ranges, the closed loop may be slow or stop physically, never fail numerically."""
+    from test_engine_box import CORNERS, SIM_SECONDS, WALL_SECONDS, _corner_params
+
+    preset = load_preset("octarm_interactive")
+    controller = load_controller(f"{EXAMPLE}:tip_pd")
+    stops = []
+    for corner in CORNERS:
+        params = _corner_params(preset, *corner)
+        engine = eng.SimEngine(dataclasses.replace(preset, params=params), 1000, controller)
+        engine._apply(eng.SetControlMode(PYTHON_MODE))
+        engine._apply(eng.SetTarget(0.7, 0.3))
+        started = time.monotonic()
+        while time.monotonic() - started < WALL_SECONDS / 2:
+            snap = engine.snapshot()
+            if snap.failure is not None or snap.t >= SIM_SECONDS / 2 - 1e-9:
+                break
+            engine._apply(eng.Step(0.05))
+        snap = engine.snapshot()
+        if snap.failure is not None:
+            assert "minimum length" in snap.failure, f"{corner}: {snap.failure}"
+            stops.append(corner)
+        assert snap.control_mode == PYTHON_MODE, f"{corner}: switched off: {snap.notice}"
+        assert np.all(np.isfinite(snap.q)) and np.all(np.isfinite(snap.qd))
+        assert np.all(np.abs(engine.trajectory().tau) <= np.asarray(preset.torque_limits) * (1 + 1e-12))
+    print(f"\npython: {len(CORNERS)} corners, {len(stops)} physical stops: {stops}")
