@@ -79,9 +79,11 @@ def test_a_session_records_what_the_controller_applied_and_names_it(running):
     rows = np.concatenate(list(chunks))
     traj = engine.trajectory()
     assert rows.shape[0] == len(traj) > 50
-    # a held torque is one the arm really got: re-simulating the recorded torques open loop would
-    # repeat the run; here, at least, each recorded torque is the saturated output at its sample
-    assert np.all(np.isfinite(traj.tau))
+    assert traj.control is not None
+    after = traj.t > 0.0  # the rows since the first call: its target, its saturated torque
+    np.testing.assert_array_equal(traj.control[after, :2], np.broadcast_to(TARGET, (int(after.sum()), 2)))
+    assert np.all(np.abs(traj.tau) <= np.asarray(engine.preset.torque_limits) * (1 + 1e-12))
+    assert np.all(np.isnan(traj.control[after, 2:8]))  # no reference: a Python controller has none
 
 
 def write(tmp_path: Path, body: str) -> str:
