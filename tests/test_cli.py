@@ -102,7 +102,13 @@ def fake_app(monkeypatch):
     module = types.ModuleType("octarm_app.app")
 
     def serve(
-        host: str = "127.0.0.1", port: int = 8080, preset: str = DEFAULT_PRESET, *, paused, download_port
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        preset: str = DEFAULT_PRESET,
+        *,
+        paused,
+        download_port,
+        controller=None,
     ) -> None:
         calls.append((host, port, preset))
         calls.paused.append(paused)

@@ -24,6 +24,7 @@ import numpy as np
 import viser
 
 from ..core.preset import Preset
+from ..core.user_controller import UserController
 from ..io.presets import DEFAULT_PRESET, PresetError, list_presets, load_preset
 from ..kernels.layout import (
     CHANNEL_NAMES,
@@ -173,8 +174,10 @@ class ArmApp:
                 client.add_notification(
                     "Not applied", snap.notice or "", color="yellow", auto_close_seconds=8.0
                 )
-            else:
-                self._broadcast("Not applied", snap.notice or "", "yellow")
+            else:  # no browser's command caused it (e.g. the Python controller was switched off)
+                self._broadcast(
+                    "Not applied" if snap.notice_command else "Notice", snap.notice or "", "yellow"
+                )
         self.controls.reconcile(snap)
         return snap
 
@@ -266,6 +269,7 @@ def serve(
     stop: threading.Event | None = None,
     on_ready=None,
     download_port: int | None = None,
+    controller: UserController | None = None,
 ) -> None:
     """Run the browser app until Ctrl-C, SIGTERM, or until ``stop`` is set.
 
@@ -279,6 +283,8 @@ def serve(
     on_ready: called with the bound URL once the arm is live (tests use it).
     download_port: port of the downloads' plain HTTP server, on the same host
         (`file_server`); None: the app's port + 1 if it is free, else any free one.
+    controller: a Python controller (loaded from the command line's ``--controller``), offered as
+        one more mode of the Control folder.
     """
     loaded = load_preset(preset)
     try:
@@ -314,7 +320,7 @@ def serve(
             flush=True,
         )
         # The whole page at once, before any kernel of the simulation runs (a first start compiles them).
-        engine = eng.SimEngine(loaded, deferred=True)
+        engine = eng.SimEngine(loaded, controller=controller, deferred=True)
         built = in_background(lambda: ArmApp(server, engine, {loaded.name: loaded}, files), stop)
         if built is None:
             return
