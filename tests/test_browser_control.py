@@ -49,7 +49,7 @@ def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
     # On a first start the app compiles the controllers after the arm is live (a notice refuses a
     # law chosen meanwhile): wait for the Control folder to say they are ready.
     page.wait_for_function("!document.body.innerText.includes('Compiling the controllers')", timeout=180_000)
-    page.get_by_role("combobox", name="mode").click()
+    page.get_by_role("combobox", name="mode", exact=True).click()
     page.get_by_role("option", name="tip impedance").click()
     page.wait_for_function(
         "window.__viserSceneTree.getState()['/control/target']?.visibility === true", timeout=30_000
@@ -95,5 +95,5 @@ def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
         time.sleep(0.3)
     assert error < 1e-3, f"the browser's tip is {1e3 * error:.1f} mm from the target {target}"
     assert path_spread > 0.01, "the tip's path was not drawn"
-    page.get_by_role("combobox", name="mode").click()
+    page.get_by_role("combobox", name="mode", exact=True).click()
     page.get_by_role("option", name="manual (torque sliders)").click()

@@ -73,13 +73,13 @@ def failing_app(tmp_path):
 
 
 def choose(page, option: str) -> None:
-    page.get_by_role("combobox", name="mode").click()
+    page.get_by_role("combobox", name="mode", exact=True).click()
     page.get_by_role("option", name=option).click()
 
 
 def test_the_python_controller_follows_the_dragged_target(browser, example_app, tmp_path):
     page = open_app(browser, example_app)
-    page.get_by_role("combobox", name="mode").click()
+    page.get_by_role("combobox", name="mode", exact=True).click()
     offered = [o.inner_text() for o in page.get_by_role("option").all()]
     assert "Python: pd_controller.py:tip_pd" in offered  # its file name, not its path
     assert not any(str(EXAMPLE.parent) in o for o in offered)
