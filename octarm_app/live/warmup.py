@@ -22,7 +22,7 @@ from .diagnostics import DIAGNOSTICS_COMPILING
 from .dispatch import CONTROLLERS_COMPILING
 from .state import PHYSICS_DT
 
-EXPECTED_COMPILES = 43  # functions a cold `warm_up(controllers=False, diagnostics=False)` compiles (measured)
+EXPECTED_COMPILES = 40  # functions a cold `warm_up(controllers=False, diagnostics=False)` compiles (measured)
 
 if TYPE_CHECKING:
     from .engine import SimEngine
@@ -37,7 +37,10 @@ def _warm_up_engine() -> SimEngine:
         qd0=np.zeros(6), t_end=0.01, dt=0.001, method="adaptive",
         schedule=Schedule.constant([0.0, 0.0, 1e-3, 0.0, 0.0, 0.0]), tau_range=(1.0,) * 6, source="warm-up",
     )  # fmt: skip
-    return SimEngine(preset, recorder_capacity=16)
+    engine = SimEngine(preset, recorder_capacity=16, deferred=True)  # no diagnostics before the arm is live
+    with engine._lock:
+        engine._state.record_initial()  # the first sample's outputs, as `start` records them
+    return engine
 
 
 def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True) -> None:
