@@ -79,8 +79,10 @@ def start_up(pw, cache_dir: str) -> dict[str, float]:
                 got_url.set()
             if "arm live" in line:
                 marks["arm live"] = now
-            if "controllers and readouts ready" in line:
+            if "controllers ready" in line:
                 marks["controllers ready"] = now
+            if "readouts ready" in line:
+                marks["readouts ready"] = now
                 done.set()
         got_url.set()
         done.set()
@@ -105,7 +107,7 @@ def start_up(pw, cache_dir: str) -> dict[str, float]:
 
 def start_up_table(pw, warm_runs: int) -> str:
     log("1. start-up")
-    order = ("URL printed", "page connected", "page drawn", "arm live", "controllers ready")
+    order = ("URL printed", "page connected", "page drawn", "arm live", "controllers ready", "readouts ready")
     with tempfile.TemporaryDirectory(prefix="octarm-numba-") as cache:
         cold = start_up(pw, cache)
         warm = [start_up(pw, cache) for _ in range(warm_runs)]

@@ -343,9 +343,7 @@ def serve(
         held.release()
         compile_the_rest(
             controllers=not with_controllers,
-            on_done=lambda s: print(
-                f"octarm_app: controllers and readouts ready ({s:.1f} s after live)", flush=True
-            ),
+            on_ready=lambda what, s: print(f"octarm_app: {what} ready ({s:.1f} s after live)", flush=True),
         )
         if not paused:
             engine.post(eng.Play())

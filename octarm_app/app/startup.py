@@ -140,8 +140,9 @@ def warm_up_in_background(panel: StartupPanel, stop: threading.Event, controller
     return None if done is None else done[1]
 
 
-def compile_the_rest(controllers: bool, on_done=None) -> threading.Thread:
-    """After the arm is live: the controllers (unless compiled already), then the readouts' checks."""
+def compile_the_rest(controllers: bool, on_ready=None) -> threading.Thread:
+    """After the arm is live: the controllers (unless compiled already), then the readouts' checks;
+    ``on_ready(what, seconds)`` as each is ready, seconds counted from this call."""
     if controllers:
         eng.CONTROLLERS_COMPILING.set()  # at once: a law chosen before the thread runs is refused too
 
@@ -149,9 +150,11 @@ def compile_the_rest(controllers: bool, on_done=None) -> threading.Thread:
         started = time.monotonic()
         if controllers:
             eng.warm_up_controllers()
+            if on_ready is not None:
+                on_ready("controllers", time.monotonic() - started)
         eng.warm_up_diagnostics()
-        if on_done is not None:
-            on_done(time.monotonic() - started)
+        if on_ready is not None:
+            on_ready("readouts", time.monotonic() - started)
 
     thread = threading.Thread(target=run, name="octarm-warm-up-rest", daemon=True)
     thread.start()
