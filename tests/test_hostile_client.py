@@ -140,6 +140,10 @@ def app_with_baseline(log_path: Path, extra_args: tuple[str, ...] = ()):
         with ViserClient(process.url, timeout=60.0) as fresh:
             up = fresh.wait_for(lambda: _app_is_up(fresh), STARTUP_SECONDS)
             assert up, f"the app's GUI did not appear within {STARTUP_SECONDS:.0f} s:\n{process.log()}"
+            # The page is drawn before the kernels are ready, its inputs held and the preset list not
+            # yet read: the baseline is what the server publishes once the arm is live.
+            live = fresh.wait_for(lambda: "arm live" in process.log(), STARTUP_SECONDS)
+            assert live, f"the arm did not go live within {STARTUP_SECONDS:.0f} s:\n{process.log()}"
             count = -1
             for _ in range(20):  # until no GUI element arrived for half a second (at most 10 s)
                 if count == len(fresh.gui):
