@@ -15,7 +15,7 @@ import numpy as np
 import scipy.optimize
 
 from .arguments import check_configuration, vector6
-from .linearization import check_params, term_jacobians
+from .linearization import check_params, static_stiffness_of, term_jacobians
 from .params import ArmParams
 
 __all__ = ["Equilibrium", "NoEquilibriumError", "equilibrium", "stability_of"]
@@ -78,7 +78,7 @@ def _static(q: np.ndarray, tau: np.ndarray, params: ArmParams) -> tuple[np.ndarr
     stiffness = np.asarray(params.stiffness)
     spring = stiffness * (q - np.asarray(params.rest_pose))
     scale = max(1.0, float(np.max(np.abs(np.concatenate([spring, jac.gravity, tau])))))
-    return spring + jac.gravity - tau, np.diag(stiffness) + jac.d_gravity_dq, scale
+    return spring + jac.gravity - tau, static_stiffness_of(jac, params), scale
 
 
 def equilibrium(params: ArmParams, tau, q_guess=None) -> Equilibrium:

@@ -40,6 +40,11 @@ class StateSpace(NamedTuple):
     B: np.ndarray  # (12, 6): [0; M^-1]
 
 
+def static_stiffness_of(jac: TermJacobians, params: ArmParams) -> np.ndarray:
+    """K_s = K + dG/dq (6, 6) [N, N m^2 per m or 1/m] from the term Jacobians at a pose (docs/analysis.md)."""
+    return np.diag(params.stiffness) + jac.d_gravity_dq
+
+
 def check_params(params) -> ArmParams:
     """``params`` if it is an `ArmParams`, else a TypeError naming it."""
     if not isinstance(params, ArmParams):
@@ -83,8 +88,7 @@ def static_stiffness(params: ArmParams, q) -> np.ndarray:
     """
     params = check_params(params)
     q = check_configuration(q, params.min_length)
-    jac = term_jacobians(q, np.zeros(6), params)
-    return np.diag(params.stiffness) + jac.d_gravity_dq
+    return static_stiffness_of(term_jacobians(q, np.zeros(6), params), params)
 
 
 def linearize(params: ArmParams, q, qd, tau) -> StateSpace:

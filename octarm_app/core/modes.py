@@ -19,7 +19,7 @@ import scipy.optimize
 
 from .arguments import check_configuration
 from .equilibrium import MARGINAL_RTOL
-from .linearization import check_params, linearize, term_jacobians
+from .linearization import check_params, linearize, static_stiffness_of, term_jacobians
 from .params import ArmParams
 
 __all__ = ["COORDINATE_NAMES", "Modes", "holding_torque", "modes"]
@@ -133,7 +133,7 @@ def modes(params: ArmParams, q) -> Modes:
     q = check_configuration(q, params.min_length)
     jac = term_jacobians(q, np.zeros(6), params)
     M = jac.mass
-    Ks = np.diag(params.stiffness) + jac.d_gravity_dq
+    Ks = static_stiffness_of(jac, params)
     tau_hold = np.asarray(params.stiffness) * (q - np.asarray(params.rest_pose)) + jac.gravity
     omega2, shapes = scipy.linalg.eigh(0.5 * (Ks + Ks.T), M)
     # A direction with neither spring nor gravity has omega^2 = 0, which rounding may make slightly negative.
