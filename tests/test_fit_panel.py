@@ -4,14 +4,12 @@ the refusals (no run, a fit already running, a value outside the sliders, nothin
 
 from __future__ import annotations
 
-import contextlib
-import io
 import time
 from dataclasses import replace
 from types import SimpleNamespace
 
 import pytest
-import viser
+from panels import Client, runs_panel
 
 from octarm_app import load_preset, simulate_preset
 from octarm_app.app.runs import RunsPanel
@@ -21,31 +19,9 @@ from octarm_app.live import engine as eng
 TRUE_MASS = 1.3  # [kg] the loaded run's; the live arm (octarm_interactive) starts at 1.5 kg
 
 
-class Client:
-    def __init__(self):
-        self.notes = []
-
-    def add_notification(self, title, body, **kw):
-        self.notes.append((title, body))
-
-
 @pytest.fixture
 def panel():
-    with contextlib.redirect_stdout(io.StringIO()):
-        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    engine = eng.SimEngine(load_preset("octarm_interactive"))
-    applied = []
-
-    def post(event, command):
-        applied.append(command)
-        engine._apply(command)
-
-    def notify(client, title, body):
-        client.add_notification(title, body)
-
-    yield RunsPanel(server, engine, post, notify), engine, applied
-    with contextlib.redirect_stdout(io.StringIO()):
-        server.stop()
+    yield from runs_panel()
 
 
 @pytest.fixture(scope="module")

@@ -3,13 +3,11 @@ loading, refusing bad files, scrubbing, locking to live time, starting live from
 
 from __future__ import annotations
 
-import contextlib
-import io
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import viser
+from panels import Client, runs_panel
 
 from octarm_app import load_preset, simulate_preset
 from octarm_app.app.runs import MAX_LOADED_RUNS, RunsPanel, display_name
@@ -18,31 +16,9 @@ from octarm_app.io.trajectory_csv import csv_bytes
 from octarm_app.live import engine as eng
 
 
-class Client:
-    def __init__(self):
-        self.notes = []
-
-    def add_notification(self, title, body, **kw):
-        self.notes.append((title, body))
-
-
 @pytest.fixture
 def panel():
-    with contextlib.redirect_stdout(io.StringIO()):
-        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    engine = eng.SimEngine(load_preset("octarm_interactive"))
-    applied = []
-
-    def post(event, command):
-        applied.append(command)
-        engine._apply(command)
-
-    def notify(client, title, body):
-        client.add_notification(title, body)
-
-    yield RunsPanel(server, engine, post, notify), engine, applied
-    with contextlib.redirect_stdout(io.StringIO()):
-        server.stop()
+    yield from runs_panel()
 
 
 def upload(panel: RunsPanel, name: str, content: bytes, client=None):
