@@ -44,13 +44,9 @@ def plane_handle_centre(page, path) -> tuple[float, float]:
     return float(xs.mean()), float(ys.mean())
 
 
-def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
-    page = open_app(browser, running_app)
-    # On a first start the app compiles the controllers after the arm is live (a notice refuses a
-    # law chosen meanwhile): wait for the Control folder to say they are ready.
-    page.wait_for_function("!document.body.innerText.includes('Compiling the controllers')", timeout=180_000)
-    page.get_by_role("combobox", name="mode", exact=True).click()
-    page.get_by_role("option", name="tip impedance").click()
+def drag_target(page, tmp_path, steps: int) -> tuple[tuple[float, float], tuple[float, float] | None]:
+    """Drag the shown target gizmo by its plane handle, up and to the left on screen (toward -x and +z),
+    in ``steps`` mouse moves; returns the target shown before and the one the engine settled on."""
     page.wait_for_function(
         "window.__viserSceneTree.getState()['/control/target']?.visibility === true", timeout=30_000
     )
@@ -65,7 +61,7 @@ def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
     x, y = plane_handle_centre(page, tmp_path / "before.png")
     page.mouse.move(x, y)
     page.mouse.down()
-    for i in range(1, 21):  # up and to the left on screen: toward -x and +z
+    for i in range(1, steps + 1):  # up and to the left on screen: toward -x and +z
         page.mouse.move(x - 6 * i, y - 4 * i)
         time.sleep(0.05)
     page.mouse.up()
@@ -76,6 +72,17 @@ def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
     while (target is None or target != previous) and time.monotonic() < deadline:
         time.sleep(0.8)
         previous, target = target, shown_target(page)
+    return start, target
+
+
+def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
+    page = open_app(browser, running_app)
+    # On a first start the app compiles the controllers after the arm is live (a notice refuses a
+    # law chosen meanwhile): wait for the Control folder to say they are ready.
+    page.wait_for_function("!document.body.innerText.includes('Compiling the controllers')", timeout=180_000)
+    page.get_by_role("combobox", name="mode", exact=True).click()
+    page.get_by_role("option", name="tip impedance").click()
+    start, target = drag_target(page, tmp_path, steps=20)
     assert target is not None and np.hypot(target[0] - start[0], target[1] - start[1]) >= 0.05, (
         f"the drag did not move the target: {start} -> {target}"
     )

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from test_browser import CHROMIUM, backbone_points, open_app
 from test_browser import browser as browser  # the fixture: one Chromium per test
-from test_browser_control import plane_handle_centre, shown_target
+from test_browser_control import drag_target
 
 from octarm_app.io.controller_file import load_controller
 
@@ -84,29 +84,7 @@ def test_the_python_controller_follows_the_dragged_target(browser, example_app, 
     assert "Python: pd_controller.py:tip_pd" in offered  # its file name, not its path
     assert not any(str(EXAMPLE.parent) in o for o in offered)
     page.get_by_role("option", name="Python: pd_controller.py:tip_pd").click()
-    page.wait_for_function(
-        "window.__viserSceneTree.getState()['/control/target']?.visibility === true", timeout=30_000
-    )
-    deadline = time.monotonic() + 10
-    while shown_target(page) is None and time.monotonic() < deadline:
-        time.sleep(0.2)
-    start = shown_target(page)
-    assert start is not None, "the Control folder shows no target"
-    for note in page.locator("button[aria-label='Close']").all():  # the "software WebGL" notice
-        note.click()
-    time.sleep(1.0)
-    x, y = plane_handle_centre(page, tmp_path / "before.png")
-    page.mouse.move(x, y)
-    page.mouse.down()
-    for i in range(1, 16):  # up and to the left on screen: toward -x and +z
-        page.mouse.move(x - 6 * i, y - 4 * i)
-        time.sleep(0.05)
-    page.mouse.up()
-    deadline = time.monotonic() + 15
-    target, previous = shown_target(page), None
-    while (target is None or target != previous) and time.monotonic() < deadline:
-        time.sleep(0.8)
-        previous, target = target, shown_target(page)
+    start, target = drag_target(page, tmp_path, steps=15)
     assert target is not None and np.hypot(target[0] - start[0], target[1] - start[1]) >= 0.03, (
         f"the drag did not move the target: {start} -> {target}"
     )
