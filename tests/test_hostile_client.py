@@ -588,7 +588,10 @@ def test_forged_target_poses_never_reach_the_controller(app):
             assert abs(position[0]) <= 5.0 and abs(position[2]) <= 5.0, shown
         assert any("Not applied" in str(n.get("title")) for n in hostile.notifications)
         hostile.set_value(hostile.find("mode").uuid, "manual (torque sliders)")
-        assert observer.wait_for(lambda: _control_line(observer) == "", 10.0)
+        assert observer.wait_for(lambda: _control_line(observer) == "", 10.0), (
+            f"back to manual, the readouts still show {_control_line(observer)!r}; "
+            f"the server's output ends:\n{app.log()[-3000:]}"
+        )
 
 
 @pytest.mark.slow
@@ -705,7 +708,7 @@ def test_forged_handle_internals_cannot_detach_a_widget(app):
         driver.close()
         watcher.close()
     assert app.alive(), "the server died"
-    assert not failures, "\n".join(failures)
+    assert not failures, "\n".join([*failures, f"the server's output ends:\n{app.log()[-3000:]}"])
 
 
 # --------------------------------------------------------------------------- the log

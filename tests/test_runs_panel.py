@@ -3,6 +3,8 @@ loading, refusing bad files, scrubbing, locking to live time, starting live from
 
 from __future__ import annotations
 
+import threading
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -101,8 +103,52 @@ def test_save_recording_downloads_the_live_run_as_a_viser_file(panel):
     assert sent == [] and "nothing recorded" in client.notes[0][1]
     engine._apply(eng.Step(0.5))
     p._on_save(SimpleNamespace(client=client))
+    deadline = time.monotonic() + 60.0  # drawn in its own thread
+    while not sent and time.monotonic() < deadline:
+        time.sleep(0.05)
     ((name, data),) = sent
     assert name.endswith(".viser")
     _, frames = backbone_frames(data)
     q_end = engine.trajectory().q[-1]
     np.testing.assert_allclose(frames[-1][1], backbone(q_end, frames[-1][1].shape[0]), atol=1e-6)
+
+
+def test_a_burst_of_save_clicks_draws_one_recording_and_refuses_the_rest(panel, monkeypatch):
+    """Saving draws in its own thread, one at a time: the clicks return at once, and while one
+    recording is drawn the others are refused with a notice (viser's callback pool stays free)."""
+    import octarm_app.app.runs as runs_module
+
+    p, engine, _ = panel
+    engine._apply(eng.Step(0.2))
+    release, drawing = threading.Event(), threading.Event()
+    real_record_run = runs_module.record_run
+
+    def slow_record_run(traj):
+        drawing.set()
+        assert release.wait(30.0)
+        return real_record_run(traj)
+
+    monkeypatch.setattr(runs_module, "record_run", slow_record_run)
+    sent = []
+    clients = [Client() for _ in range(20)]
+    for client in clients:
+        client.send_file_download = lambda name, data, save_immediately=False: sent.append(name)
+    p._on_save(SimpleNamespace(client=clients[0]))
+    assert drawing.wait(10.0)
+    for client in clients[1:]:
+        p._on_save(SimpleNamespace(client=client))  # would block here if drawn in the callback
+    assert all("being saved" in c.notes[0][1] for c in clients[1:]), [c.notes for c in clients[1:]]
+    assert clients[0].notes == [] and sent == []
+    release.set()
+    deadline = time.monotonic() + 60.0
+    while not sent and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert sent == ["octarm_run.viser"]
+    deadline = time.monotonic() + 10.0
+    while p._saving.locked() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    p._on_save(SimpleNamespace(client=clients[1]))  # the next save starts once one is done
+    deadline = time.monotonic() + 60.0
+    while len(sent) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert sent == ["octarm_run.viser"] * 2 and len(clients[1].notes) == 1

@@ -15,6 +15,7 @@ run's own samples, never from a downsampled copy.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from dataclasses import dataclass, field
@@ -30,6 +31,8 @@ from .controls import publish_value
 from .fit_panel import FitPanel
 from .recording import record_run
 from .scene import ArmScene
+
+log = logging.getLogger(__name__)
 
 MAX_LOADED_RUNS = 4  # runs loaded in the Runs folder at once (a sweep's run limit is sweeps.spec.MAX_RUNS)
 PLAY_BUTTONS = ("Play", "Pause")
@@ -73,6 +76,7 @@ class RunsPanel:
         self._post = post
         self._notify = notify
         self._lock = threading.Lock()
+        self._saving = threading.Lock()  # held while a recording is drawn and sent
         self.runs: list[LoadedRun] = []
         self._count = 0  # runs ever loaded: node names never repeat
         gui = server.gui
@@ -166,15 +170,39 @@ class RunsPanel:
         self._post(event, command)
 
     def _on_save(self, event) -> None:
-        """The live recording as a viser scene recording, downloaded by the browser that asked."""
+        """The live recording as a viser scene recording, downloaded by the browser that asked.
+
+        Drawn in its own thread, one at a time: viser runs every client's callbacks in one small
+        pool, and a burst of clicks must not keep the other browsers' edits waiting behind it.
+        """
         if event.client is None:
             return
-        traj = self._engine.trajectory()
-        if len(traj) < 2:
-            self._notify(event.client, "Not saved", "nothing recorded yet: press Play first")
+        if not self._saving.acquire(blocking=False):
+            self._notify(event.client, "Not saved", "a recording is being saved: its download comes next")
             return
-        data = record_run(traj).serialize()
-        event.client.send_file_download("octarm_run.viser", data, save_immediately=True)
+        started = False
+        try:
+            traj = self._engine.trajectory()
+            if len(traj) < 2:
+                self._notify(event.client, "Not saved", "nothing recorded yet: press Play first")
+                return
+            threading.Thread(
+                target=self._save, args=(traj, event.client), name="save-recording", daemon=True
+            ).start()
+            started = True
+        finally:
+            if not started:  # the thread releases it when it ends
+                self._saving.release()
+
+    def _save(self, traj, client) -> None:
+        try:
+            data = record_run(traj).serialize()
+            client.send_file_download("octarm_run.viser", data, save_immediately=True)
+        except Exception as exc:  # the app keeps running; the browser that asked is told
+            log.exception("saving the recording failed")
+            self._notify(client, "Not saved", f"{type(exc).__name__}: {exc}")
+        finally:
+            self._saving.release()
 
     def _on_remove(self, event, run: LoadedRun) -> None:
         if event.client is None:
