@@ -32,7 +32,25 @@ P_STIFFNESS = 8  # 6 entries: diagonal of K [N/m for d_i, N m^3 for k_i]
 P_REST = 14  # 6 entries: rest pose q0 of the springs [m, 1/m]
 P_DAMPING = 20  # 6 entries: diagonal of D [N s/m for d_i, N m^3 s for k_i]
 P_MIN_LENGTH = 26  # smallest admissible section length [m]
-P_SIZE = 27
+# The arm's world (docs/world.md): a tip payload, point forces, obstacles and their contact model.
+P_PAYLOAD = 27  # tip point mass m_p [kg]
+P_N_LOADS = 28  # point forces in use (0 .. MAX_LOADS)
+P_LOADS = 29  # MAX_LOADS rows of LOAD_SIZE: section (0-based, as a float), u in [0, 1], F_x, F_z [N]
+MAX_LOADS = 4
+LOAD_SIZE = 4
+P_N_OBSTACLES = P_LOADS + MAX_LOADS * LOAD_SIZE  # obstacles in use (0 .. MAX_OBSTACLES)
+P_OBSTACLES = P_N_OBSTACLES + 1  # MAX_OBSTACLES rows of OBSTACLE_SIZE (OBSTACLE_* below)
+MAX_OBSTACLES = 8
+OBSTACLE_SIZE = 5
+P_CONTACT_STIFFNESS = P_OBSTACLES + MAX_OBSTACLES * OBSTACLE_SIZE  # penalty stiffness k_c [N/m]
+P_CONTACT_DAMPING = P_CONTACT_STIFFNESS + 1  # Hunt-Crossley damping c [s/m]: f_n = k_c delta (1 + c delta')
+P_FRICTION = P_CONTACT_STIFFNESS + 2  # Coulomb coefficient mu
+P_SLIP_VELOCITY = P_CONTACT_STIFFNESS + 3  # friction regularization v_s [m/s]: mu f_n tanh(v_t / v_s)
+P_CONTACT_POINTS = P_CONTACT_STIFFNESS + 4  # contact sample points per section (a whole number >= 2)
+P_SIZE = P_CONTACT_STIFFNESS + 5
+# An obstacle row: its kind, then 4 numbers.
+OBSTACLE_PLANE = 1.0  # a half-plane: point (x, z) [m], unit normal (n_x, n_z) towards the free side
+OBSTACLE_DISC = 2.0  # a disc: centre (x, z) [m], radius [m], 0
 
 # Integrator status codes (returned by the integrator kernels).
 STATUS_OK = 0
