@@ -25,17 +25,20 @@ import math
 import numpy as np
 
 from ._jit import kernel
+from .geometry import _local_point, _section_point, arc_functions, arc_functions_cs  # noqa: F401 (re-exported)
 from .layout import (
     N_DOF,
     P_DAMPING,
     P_GRAVITY,
     P_MASS,
+    P_PAYLOAD,
     P_RADIUS,
     P_REST,
     P_SECTION_MASS,
     P_STIFFNESS,
     P_UNIFORM,
 )
+from .world import world_force, world_potential
 
 N_NODES = 10  # Gauss-Legendre nodes per section: ~1e-15 relative in M for |theta_i| <= 2 pi
 _x, _w = np.polynomial.legendre.leggauss(N_NODES)
@@ -48,96 +51,29 @@ assert _HALF <= 6 and np.allclose(GL_U + GL_U[::-1], 1.0, rtol=0, atol=1e-15)
 # Columns of the Jacobian that section i (0-based) depends on: d_0, k_0, ..., d_i, k_i.
 ACTIVE = np.array([0, 3, 1, 4, 2, 5])
 
-# Below this |a| the arc integrals E_n(a) use their Taylor series; above, the
-# closed forms, whose cancellation error at |a| = 0.5 is ~1e-15 relative.
-SERIES_RADIUS = 0.5
-_N_TERMS = 8  # series error below 1e-19 for |a| < 0.5
-
-
-def _series_coefficients():
-    """Taylor coefficients of E_n(a) = int_0^1 t^n exp(i t a) dt, n = 0, 1, 2.
-
-    E_n(a) = sum_m (i a)^m / (m! (m + n + 1)); even m give the real part (in a^2),
-    odd m the imaginary part (a times a series in a^2).
-    """
-    re = np.zeros((3, _N_TERMS))
-    im = np.zeros((3, _N_TERMS))
-    for n in range(3):
-        for j in range(_N_TERMS):
-            sign = -1.0 if j % 2 else 1.0
-            re[n, j] = sign / (math.factorial(2 * j) * (2 * j + n + 1))
-            im[n, j] = sign / (math.factorial(2 * j + 1) * (2 * j + n + 2))
-    return re, im
-
-
-SERIES_RE, SERIES_IM = _series_coefficients()
-
 
 @kernel
-def _horner(coeffs, n, x2):
-    acc = coeffs[n, _N_TERMS - 1] * x2
-    for j in range(_N_TERMS - 2, 0, -1):
-        acc = (acc + coeffs[n, j]) * x2
-    return acc + coeffs[n, 0]
-
-
-@kernel
-def arc_functions(a):
-    """cos a, sin a and the arc integrals S, C, S', C', S'', C'' at angle ``a``.
-
-    S + iC = E_0, C' - iS' = E_1 and -(S'' + iC'') = E_2, with
-    E_n(a) = int_0^1 t^n exp(i t a) dt. Entire functions: series near a = 0,
-    closed forms (E_n = (exp(ia) - n E_(n-1)) / (ia)) elsewhere, so a = 0 is
-    an ordinary point (MODEL.md, Geometry).
-    """
-    return arc_functions_cs(a, np.cos(a), np.sin(a))
-
-
-@kernel
-def arc_functions_cs(a, c, s):
-    """`arc_functions` with c = cos(a) and s = sin(a) already known."""
-    if abs(a) < SERIES_RADIUS:
-        a2 = a * a
-        e0r = _horner(SERIES_RE, 0, a2)
-        e0i = a * _horner(SERIES_IM, 0, a2)
-        e1r = _horner(SERIES_RE, 1, a2)
-        e1i = a * _horner(SERIES_IM, 1, a2)
-        e2r = _horner(SERIES_RE, 2, a2)
-        e2i = a * _horner(SERIES_IM, 2, a2)
-    else:
-        e0r = s / a
-        e0i = (1.0 - c) / a
-        e1r = (s - e0i) / a
-        e1i = (e0r - c) / a
-        e2r = (s - 2.0 * e1i) / a
-        e2i = (2.0 * e1r - c) / a
-    return c, s, e0r, e0i, -e1i, e1r, -e2r, -e2i
-
-
-@kernel
-def _local_point(u, d, k, dd, kd, c, s):
-    """Position and time derivatives of w_i(u) in the section's start frame.
-
-    c, s: cos and sin of u k d. Returns (w, dw/dd, dw/dk, w', w'' at q'' = 0),
-    each 2-vector as two scalars (x, z).
-    """
-    _, _, S, C, Sp, Cp, Spp, Cpp = arc_functions_cs(u * k * d, c, s)
-    u2d2 = u * u * d * d
-    wx = d * u * S
-    wz = d * u * C
-    wdx = u * c  # dw/dd: tangent scaled by u
-    wdz = u * s
-    wkx = u2d2 * Sp  # dw/dk
-    wkz = u2d2 * Cp
-    wdotx = wdx * dd + wkx * kd
-    wdotz = wdz * dd + wkz * kd
-    # w'' = w_dd dd^2 + 2 w_dk dd kd + w_kk kd^2, with w_dd = u^2 k perp(e),
-    # w_dk = u^2 d perp(e), w_kk = u^3 d^3 [S'', C''].
-    tang = u * u * (k * dd * dd + 2.0 * d * dd * kd)
-    curv = u2d2 * u * d * kd * kd
-    waccx = -tang * s + curv * Spp
-    waccz = tang * c + curv * Cpp
-    return wx, wz, wdx, wdz, wkx, wkz, wdotx, wdotz, waccx, waccz
+def _add_payload(q, payload, tip, gx, gz, cdx, cdz, ckx, ckz, pvx, pvz, M, h, G):
+    """The tip payload m_p, ``tip`` = (x, z, bias acceleration x, z) (docs/world.md, Payload):
+    M += m_p J^T J, h += m_p J^T (J' q'), G -= m_p J^T g, J the tip's position Jacobian, built from
+    the sections' end columns ``cd``, ``ck`` and pivots ``pv`` that `arm_terms` keeps."""
+    px, pz, ax, az = tip
+    jx = np.empty(N_DOF, dtype=M.dtype)
+    jz = np.empty(N_DOF, dtype=M.dtype)
+    for l in range(3):
+        ox = px - pvx[l]
+        oz = pz - pvz[l]
+        jx[l] = cdx[l] - q[3 + l] * oz
+        jz[l] = cdz[l] + q[3 + l] * ox
+        jx[3 + l] = ckx[l] - q[l] * oz
+        jz[3 + l] = ckz[l] + q[l] * ox
+    for ia in range(N_DOF):
+        a = ACTIVE[ia]
+        h[a] += payload * (jx[a] * ax + jz[a] * az)
+        G[a] -= payload * (jx[a] * gx + jz[a] * gz)
+        for ib in range(ia + 1):
+            b = ACTIVE[ib]
+            M[a, b] += payload * (jx[a] * jx[b] + jz[a] * jz[b])
 
 
 @kernel
@@ -169,6 +105,7 @@ def arm_terms(q, qd, pvec, M, h, G):
     gx = pvec[P_GRAVITY]
     gz = pvec[P_GRAVITY + 1]
     gravity = gx != 0.0 or gz != 0.0
+    payload = pvec[P_PAYLOAD]
     length = q[0] + q[1] + q[2]
     length_dot = qd[0] + qd[1] + qd[2]
 
@@ -238,6 +175,10 @@ def arm_terms(q, qd, pvec, M, h, G):
                 pvx[i] = pxn
                 pvz[i] = pzn
                 px, pz, vx, vz, ax, az = pxn, pzn, vxn, vzn, axn, azn
+                if i == 2 and payload != 0.0:
+                    potential -= payload * (gx * pxn + gz * pzn)
+                    tip = (pxn, pzn, axn, azn)
+                    _add_payload(q, payload, tip, gx, gz, cdx, cdz, ckx, ckz, pvx, pvz, M, h, G)
                 break
             for l in range(i):
                 ox = pxn - pvx[l]
@@ -330,7 +271,10 @@ def cholesky_solve(A, b, x):
 
 @kernel
 def generalized_force(q, qd, tau, pvec, h, G, out):
-    """out = tau - h - D q' - K (q - q0) - G: the right-hand side of M q'' = out."""
+    """out = tau - h - D q' - K (q - q0) - G + Q_world: the right-hand side of M q'' = out.
+
+    Q_world: the point forces and contact forces of the arm's world (`world.world_force`).
+    """
     for j in range(N_DOF):
         out[j] = (
             tau[j]
@@ -339,6 +283,7 @@ def generalized_force(q, qd, tau, pvec, h, G, out):
             - pvec[P_STIFFNESS + j] * (q[j] - pvec[P_REST + j])
             - G[j]
         )
+    world_force(q, qd, pvec, out)
 
 
 @kernel
@@ -365,7 +310,8 @@ def forward_dynamics_kernel(q, qd, tau, pvec, qdd):
 
 @kernel
 def energy_kernel(q, qd, pvec):
-    """(kinetic, potential) energy [J]; potential = springs + gravity."""
+    """(kinetic, potential) energy [J]; potential = springs + gravity (with the payload's) + the
+    world's constant forces and contact springs (`world.world_potential`)."""
     M = np.empty((N_DOF, N_DOF))
     h = np.empty(N_DOF)
     G = np.empty(N_DOF)
@@ -376,7 +322,7 @@ def energy_kernel(q, qd, pvec):
             kinetic += 0.5 * qd[a] * M[a, b] * qd[b]
         dq = q[a] - pvec[P_REST + a]
         potential += 0.5 * pvec[P_STIFFNESS + a] * dq * dq
-    return kinetic, potential
+    return kinetic, potential + world_potential(q, pvec)
 
 
 COMPLEX_STEP = 1e-30
@@ -415,15 +361,6 @@ def coriolis_kernel(q, qd, pvec, V):
                 a_ab += dM[b, a, l] * qd[l]
                 a_ba += dM[a, b, l] * qd[l]
             V[a, b] = 0.5 * (mdot + a_ab - a_ba)
-
-
-@kernel
-def _section_point(px, pz, phi, d, k, u):
-    """(x, z) of the point at fraction u of a section that starts at (px, pz) with heading phi."""
-    _, _, S, C, _, _, _, _ = arc_functions(u * k * d)
-    c = math.cos(phi)
-    s = math.sin(phi)
-    return px + d * u * (c * S - s * C), pz + d * u * (s * S + c * C)
 
 
 @kernel

@@ -8,7 +8,7 @@ Differentiating term by term (docs/control.md, "Kinematics"):
     dp/dk_i = R(phi_i) d_i^2 [S'(theta_i), C'(theta_i)] + d_i perp(p - P_(i+1)),
     d heading/dd_i = k_i,   d heading/dk_i = d_i,
 with perp(x, z) = (-z, x): the lever of a rotation of everything beyond section i.
-S', C' come from `arm.arc_functions`, series near theta = 0, so the straight arm
+S', C' come from `geometry.arc_functions`, series near theta = 0, so the straight arm
 is an ordinary point: no division by k anywhere.
 """
 
@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from ._jit import kernel
-from .arm import _local_point, arc_functions
+from .geometry import _local_point, arc_functions
 
 
 @kernel
@@ -64,7 +64,7 @@ def tip_bias_acceleration(q, qd, out):
 
     Each section's chord v_i = R(phi_i) w_i has, at q'' = 0,
         v_i'' = R(phi_i) [w_i'' + 2 phi_i' perp(w_i') + phi_i'' perp(w_i) - phi_i'^2 w_i],
-    with w_i', w_i'' from `arm._local_point` at u = 1, phi_i' = sum_(m<i) (k_m' d_m + k_m d_m')
+    with w_i', w_i'' from `geometry._local_point` at u = 1, phi_i' = sum_(m<i) (k_m' d_m + k_m d_m')
     and phi_i'' = sum_(m<i) 2 k_m' d_m' (the q''-free part).
     """
     phi = 0.0

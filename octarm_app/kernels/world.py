@@ -1,0 +1,249 @@
+"""Numba kernels of the arm's world: point forces and penalty contact with obstacles (docs/world.md).
+
+The world lives in the parameter vector (`layout.P_PAYLOAD` ... `P_SIZE`). The
+tip payload changes the mass matrix and is handled by `arm.arm_terms`; this
+module adds the generalized forces of
+
+- point forces: F [N] (world x, z) at the material point (section i, u), as
+  J(i, u)^T F, with J the point's position Jacobian (`point_jacobian`);
+- contact: the tube (backbone plus the radius r) against half-planes and discs,
+  tested at `P_CONTACT_POINTS` material points per section (u = j / (n - 1)).
+  A point whose tube surface is a depth delta inside an obstacle feels the
+  Hunt-Crossley normal force f_n = k_c delta (1 + c delta') (never pulling)
+  and the regularized Coulomb friction f_t = -mu f_n tanh(v_t / v_s) along
+  the surface, applied as J^T (f_n n + f_t t).
+
+Every constant force has the potential -F . p(q), and the elastic part of the
+contact force the potential k_c delta^2 / 2 (`world_potential`): with no
+contact damping and no friction the total energy is conserved.
+"""
+
+import math
+
+import numpy as np
+
+from ._jit import kernel
+from .geometry import _local_point, arc_functions_cs
+from .layout import (
+    LOAD_SIZE,
+    N_DOF,
+    OBSTACLE_DISC,
+    OBSTACLE_PLANE,
+    OBSTACLE_SIZE,
+    P_CONTACT_DAMPING,
+    P_CONTACT_POINTS,
+    P_CONTACT_STIFFNESS,
+    P_FRICTION,
+    P_LOADS,
+    P_N_LOADS,
+    P_N_OBSTACLES,
+    P_OBSTACLES,
+    P_RADIUS,
+    P_SLIP_VELOCITY,
+)
+
+_MIN_DISTANCE = 1e-12  # [m] a point this close to a disc's centre has no normal: it is left alone
+
+
+@kernel
+def point_jacobian(q, section, u, J):
+    """Fill J (2, 6) with d(x, z)/dq of the material point (section, u); returns its (x, z) [m].
+
+    ``section`` is 0-based. Columns of later sections are zero. For an earlier
+    section l, dp/dd_l = R(phi_l) [cos theta_l, sin theta_l] + k_l perp(p - P_(l+1))
+    and dp/dk_l = R(phi_l) d_l^2 [S'(theta_l), C'(theta_l)] + d_l perp(p - P_(l+1))
+    (as `kinematics.tip_jacobian`); for the section itself, R(phi_i) dw_i(u)/d(d_i, k_i).
+    """
+    for r in range(2):
+        for c in range(N_DOF):
+            J[r, c] = 0.0
+    px = 0.0
+    pz = 0.0
+    phi = 0.0
+    pivots = np.empty((3, 2))
+    for i in range(section + 1):
+        d = q[i]
+        k = q[3 + i]
+        ui = u if i == section else 1.0
+        a = ui * k * d
+        c = math.cos(a)
+        s = math.sin(a)
+        wx, wz, wdx, wdz, wkx, wkz, _, _, _, _ = _local_point(ui, d, k, 0.0, 0.0, c, s)
+        cf = math.cos(phi)
+        sf = math.sin(phi)
+        J[0, i] = cf * wdx - sf * wdz
+        J[1, i] = sf * wdx + cf * wdz
+        J[0, 3 + i] = cf * wkx - sf * wkz
+        J[1, 3 + i] = sf * wkx + cf * wkz
+        px += cf * wx - sf * wz
+        pz += sf * wx + cf * wz
+        pivots[i, 0] = px
+        pivots[i, 1] = pz
+        phi += k * d
+    for l in range(section):
+        ox = px - pivots[l, 0]
+        oz = pz - pivots[l, 1]
+        J[0, l] -= q[3 + l] * oz
+        J[1, l] += q[3 + l] * ox
+        J[0, 3 + l] -= q[l] * oz
+        J[1, 3 + l] += q[l] * ox
+    return px, pz
+
+
+@kernel
+def _add_force(J, fx, fz, out):
+    for c in range(N_DOF):
+        out[c] += J[0, c] * fx + J[1, c] * fz
+
+
+@kernel
+def _gap(pvec, o, x, z):
+    """(gap [m], n_x, n_z) of the tube at backbone point (x, z) to obstacle o: < 0 inside."""
+    row = P_OBSTACLES + o * OBSTACLE_SIZE
+    kind = pvec[row]
+    r = pvec[P_RADIUS]
+    if kind == OBSTACLE_PLANE:
+        nx = pvec[row + 3]
+        nz = pvec[row + 4]
+        return nx * (x - pvec[row + 1]) + nz * (z - pvec[row + 2]) - r, nx, nz
+    if kind == OBSTACLE_DISC:
+        rx = x - pvec[row + 1]
+        rz = z - pvec[row + 2]
+        dist = math.sqrt(rx * rx + rz * rz)
+        if dist < _MIN_DISTANCE:
+            return 0.0, 0.0, 0.0
+        return dist - pvec[row + 3] - r, rx / dist, rz / dist
+    return 0.0, 0.0, 0.0
+
+
+@kernel
+def contact_points(pvec):
+    """Contact sample points per section (u = j / (n - 1), j = 1 .. n - 1: the base point never moves)."""
+    return max(2, int(pvec[P_CONTACT_POINTS]))
+
+
+@kernel
+def _contact_force(pvec, gap, nx, nz, vx, vz):
+    """(f_x, f_z, f_n) [N] on a point a depth -gap inside, moving at (vx, vz), normal (nx, nz)."""
+    delta = -gap
+    delta_rate = -(nx * vx + nz * vz)
+    fn = pvec[P_CONTACT_STIFFNESS] * delta * (1.0 + pvec[P_CONTACT_DAMPING] * delta_rate)
+    if fn <= 0.0:  # Hunt-Crossley: a separating contact never pulls
+        return 0.0, 0.0, 0.0
+    tx = -nz
+    tz = nx
+    ft = 0.0
+    mu = pvec[P_FRICTION]
+    if mu > 0.0:
+        ft = -mu * fn * math.tanh((tx * vx + tz * vz) / pvec[P_SLIP_VELOCITY])
+    return fn * nx + ft * tx, fn * nz + ft * tz, fn
+
+
+@kernel
+def world_contacts(q, qd, pvec, out, summary):
+    """Add the contact forces J^T F to ``out`` (6); fill ``summary`` (n_obstacles, 3) with each
+    obstacle's total force on the arm (F_x, F_z [N]) and its number of points in contact.
+    Returns the number of points in contact."""
+    n_obstacles = int(pvec[P_N_OBSTACLES])
+    for o in range(summary.shape[0]):
+        summary[o, 0] = 0.0
+        summary[o, 1] = 0.0
+        summary[o, 2] = 0.0
+    if n_obstacles == 0:
+        return 0
+    n = contact_points(pvec)
+    J = np.empty((2, N_DOF))
+    touching = 0
+    px = 0.0
+    pz = 0.0
+    phi = 0.0
+    for i in range(3):
+        d = q[i]
+        k = q[3 + i]
+        cf = math.cos(phi)
+        sf = math.sin(phi)
+        for j in range(1, n):
+            u = j / (n - 1)
+            a = u * k * d
+            c = math.cos(a)
+            s = math.sin(a)
+            _, _, S, C, _, _, _, _ = arc_functions_cs(a, c, s)
+            x = px + d * u * (cf * S - sf * C)
+            z = pz + d * u * (sf * S + cf * C)
+            for o in range(n_obstacles):
+                gap, nx, nz = _gap(pvec, o, x, z)
+                if gap >= 0.0:
+                    continue
+                point_jacobian(q, i, u, J)
+                vx = 0.0
+                vz = 0.0
+                for col in range(N_DOF):
+                    vx += J[0, col] * qd[col]
+                    vz += J[1, col] * qd[col]
+                fx, fz, fn = _contact_force(pvec, gap, nx, nz, vx, vz)
+                if fn > 0.0:
+                    _add_force(J, fx, fz, out)
+                    touching += 1
+                    if o < summary.shape[0]:
+                        summary[o, 0] += fx
+                        summary[o, 1] += fz
+                        summary[o, 2] += 1.0
+        _, _, S, C, _, _, _, _ = arc_functions_cs(k * d, math.cos(k * d), math.sin(k * d))
+        px += d * (cf * S - sf * C)
+        pz += d * (sf * S + cf * C)
+        phi += k * d
+    return touching
+
+
+@kernel
+def world_force(q, qd, pvec, out):
+    """Add the world's generalized forces to ``out`` (6): point forces and contact (module doc)."""
+    n_loads = int(pvec[P_N_LOADS])
+    if n_loads > 0:
+        J = np.empty((2, N_DOF))
+        for r in range(n_loads):
+            row = P_LOADS + r * LOAD_SIZE
+            point_jacobian(q, int(pvec[row]), pvec[row + 1], J)
+            _add_force(J, pvec[row + 2], pvec[row + 3], out)
+    if pvec[P_N_OBSTACLES] > 0.0:
+        summary = np.empty((0, 3))
+        world_contacts(q, qd, pvec, out, summary)
+
+
+@kernel
+def world_potential(q, pvec):
+    """Potential energy [J] of the constant point forces (-F . p) and of the contact springs
+    (k_c delta^2 / 2 at each point in contact)."""
+    potential = 0.0
+    J = np.empty((2, N_DOF))
+    for r in range(int(pvec[P_N_LOADS])):
+        row = P_LOADS + r * LOAD_SIZE
+        x, z = point_jacobian(q, int(pvec[row]), pvec[row + 1], J)
+        potential -= pvec[row + 2] * x + pvec[row + 3] * z
+    n_obstacles = int(pvec[P_N_OBSTACLES])
+    if n_obstacles == 0:
+        return potential
+    n = contact_points(pvec)
+    px = 0.0
+    pz = 0.0
+    phi = 0.0
+    for i in range(3):
+        d = q[i]
+        k = q[3 + i]
+        cf = math.cos(phi)
+        sf = math.sin(phi)
+        for j in range(1, n):
+            u = j / (n - 1)
+            a = u * k * d
+            _, _, S, C, _, _, _, _ = arc_functions_cs(a, math.cos(a), math.sin(a))
+            x = px + d * u * (cf * S - sf * C)
+            z = pz + d * u * (sf * S + cf * C)
+            for o in range(n_obstacles):
+                gap, _, _ = _gap(pvec, o, x, z)
+                if gap < 0.0:
+                    potential += 0.5 * pvec[P_CONTACT_STIFFNESS] * gap * gap
+        _, _, S, C, _, _, _, _ = arc_functions_cs(k * d, math.cos(k * d), math.sin(k * d))
+        px += d * (cf * S - sf * C)
+        pz += d * (sf * S + cf * C)
+        phi += k * d
+    return potential
