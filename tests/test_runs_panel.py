@@ -152,3 +152,32 @@ def test_a_burst_of_save_clicks_draws_one_recording_and_refuses_the_rest(panel, 
     while len(sent) < 2 and time.monotonic() < deadline:
         time.sleep(0.05)
     assert sent == ["octarm_run.viser"] * 2 and len(clients[1].notes) == 1
+
+
+def test_an_upload_while_another_file_is_read_is_refused(panel, run, monkeypatch):
+    """Files are read one at a time, so concurrent uploads can neither pile up in viser's callback
+    pool nor load more than MAX_LOADED_RUNS between the count check and the add."""
+    import octarm_app.app.runs as runs_module
+
+    p, _, _ = panel
+    release, reading = threading.Event(), threading.Event()
+    real_read_run = runs_module.read_run
+
+    def slow_read_run(*args):
+        reading.set()
+        assert release.wait(30.0)
+        return real_read_run(*args)
+
+    monkeypatch.setattr(runs_module, "read_run", slow_read_run)
+    before = len(p.runs)
+    data = csv_bytes(run)
+    first = threading.Thread(target=upload, args=(p, "first.csv", data))
+    first.start()
+    assert reading.wait(10.0)
+    second = upload(p, "second.csv", data)
+    assert "being read" in second.notes[0][1]
+    release.set()
+    first.join(30.0)
+    assert len(p.runs) == before + 1
+    third = upload(p, "third.csv", data)
+    assert third.notes == [] and len(p.runs) == before + 2

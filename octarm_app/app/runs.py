@@ -77,6 +77,7 @@ class RunsPanel:
         self._notify = notify
         self._lock = threading.Lock()
         self._saving = threading.Lock()  # held while a recording is drawn and sent
+        self._loading = threading.Lock()  # held while an uploaded file is read
         self.runs: list[LoadedRun] = []
         self._count = 0  # runs ever loaded: node names never repeat
         gui = server.gui
@@ -102,19 +103,28 @@ class RunsPanel:
         if not isinstance(content, bytes):
             self._notify(event.client, "Not loaded", f"{name}: not a file")
             return
-        with self._lock:
-            if len(self.runs) >= MAX_LOADED_RUNS:
-                self._notify(
-                    event.client, "Not loaded", f"{MAX_LOADED_RUNS} runs are loaded: remove one first"
-                )
-                return
-        try:
-            traj = read_run(content, name, self._engine.snapshot().params)
-        except RunFileError as exc:
-            self._notify(event.client, "Not loaded", str(exc))
+        if not self._loading.acquire(blocking=False):  # one file parsed at a time (see _on_save)
+            self._notify(event.client, "Not loaded", f"{name}: another file is being read; try again")
             return
+        try:
+            if self._full(event.client):
+                return
+            try:
+                traj = read_run(content, name, self._engine.snapshot().params)
+            except RunFileError as exc:
+                self._notify(event.client, "Not loaded", str(exc))
+                return
+            with self._lock:
+                self._add(traj, name)
+        finally:
+            self._loading.release()
+
+    def _full(self, client) -> bool:
         with self._lock:
-            self._add(traj, name)
+            if len(self.runs) < MAX_LOADED_RUNS:
+                return False
+        self._notify(client, "Not loaded", f"{MAX_LOADED_RUNS} runs are loaded: remove one first")
+        return True
 
     def _add(self, traj: Trajectory, name: str) -> None:
         self._count += 1

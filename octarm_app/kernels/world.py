@@ -140,6 +140,21 @@ def _contact_force(pvec, gap, nx, nz, vx, vz):
 
 
 @kernel
+def _section_may_touch(pvec, n_obstacles, px, pz, cf, sf, d, k):
+    """Whether any obstacle comes near the section starting at (px, pz) with heading (cf, sf): every
+    point of an arc of length d lies within d / 2 of its midpoint."""
+    a = 0.5 * k * d
+    _, _, S, C, _, _, _, _ = arc_functions_cs(a, math.cos(a), math.sin(a))
+    x = px + 0.5 * d * (cf * S - sf * C)
+    z = pz + 0.5 * d * (sf * S + cf * C)
+    for o in range(n_obstacles):
+        gap, _, _ = _gap(pvec, o, x, z)
+        if gap < 0.5 * d:
+            return True
+    return False
+
+
+@kernel
 def world_contacts(q, qd, pvec, out, summary):
     """Add the contact forces J^T F to ``out`` (6); fill ``summary`` (n_obstacles, 3) with each
     obstacle's total force on the arm (F_x, F_z [N]) and its number of points in contact.
@@ -162,7 +177,7 @@ def world_contacts(q, qd, pvec, out, summary):
         k = q[3 + i]
         cf = math.cos(phi)
         sf = math.sin(phi)
-        for j in range(1, n):
+        for j in range(1, n if _section_may_touch(pvec, n_obstacles, px, pz, cf, sf, d, k) else 1):
             u = j / (n - 1)
             a = u * k * d
             c = math.cos(a)
@@ -232,7 +247,7 @@ def world_potential(q, pvec):
         k = q[3 + i]
         cf = math.cos(phi)
         sf = math.sin(phi)
-        for j in range(1, n):
+        for j in range(1, n if _section_may_touch(pvec, n_obstacles, px, pz, cf, sf, d, k) else 1):
             u = j / (n - 1)
             a = u * k * d
             _, _, S, C, _, _, _, _ = arc_functions_cs(a, math.cos(a), math.sin(a))
