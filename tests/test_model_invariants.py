@@ -29,6 +29,7 @@ from hypothesis import strategies as st
 
 import octarm_app as oa
 from octarm_app.kernels import arm as arm_kernels
+from octarm_app.kernels import geometry as geometry_kernels
 
 # Relative step of the 4th-order central differences, in natural units (d_i for a
 # length, 1/d_i for a curvature, i.e. bending angles move by FD_STEP rad). Its
@@ -325,7 +326,7 @@ def _switch_cases():
     """(section, theta*) at which a quadrature node u crosses |u theta| = SERIES_RADIUS, |theta*| <= 2 pi."""
     nodes = list(arm_kernels.GL_U) + [1.0]  # u = 1 is evaluated too (section end point)
     thetas = sorted(
-        arm_kernels.SERIES_RADIUS / u for u in nodes if arm_kernels.SERIES_RADIUS / u <= 2 * math.pi
+        geometry_kernels.SERIES_RADIUS / u for u in nodes if geometry_kernels.SERIES_RADIUS / u <= 2 * math.pi
     )
     return [(i, sgn * t) for i in range(3) for t in thetas for sgn in (1.0, -1.0)]
 
