@@ -9,9 +9,19 @@ model divides by d_i, and the mass matrix loses rank as d_i -> 0).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
+
+
+class FieldError(ValueError):
+    """A ValueError about one field of a dataclass; ``field`` names it."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = field
+
 
 MAX_MAGNITUDE = 1e6
 """Largest |number| in a preset, a sweep value or a live command (state, rates, torques) [SI units]: far
@@ -50,3 +60,27 @@ def short_section_message(
     """What to say of section ``i`` found by `short_section`; ``bound`` names the limit as the reader knows
     it (``"min_length"``, ``"params.min_length"``)."""
     return f"section length d{i + 1} = {float(lengths[i])} m must be > {bound} = {min_length} m"
+
+
+def finite_tuple(name: str, value, length: int) -> tuple[float, ...]:
+    """``value`` as ``length`` finite floats; a `FieldError` naming ``name`` otherwise."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise FieldError(name, f"{name} must be a sequence of {length} numbers, got {value!r}") from None
+    if arr.shape != (length,):
+        raise FieldError(name, f"{name} must have {length} entries, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise FieldError(name, f"{name} must be finite, got {arr.tolist()}")
+    return tuple(float(x) for x in arr)
+
+
+def finite_float(name: str, value) -> float:
+    """``value`` as a finite float; a `FieldError` naming ``name`` otherwise."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise FieldError(name, f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise FieldError(name, f"{name} must be finite, got {x}")
+    return x

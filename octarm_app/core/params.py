@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from typing import Annotated, Literal, get_args
 
@@ -12,7 +12,10 @@ import numpy as np
 from msgspec import Meta
 
 from ..kernels import layout
-from .limits import MIN_SECTION_LENGTH, first_short_sections
+from .limits import MIN_SECTION_LENGTH, FieldError, first_short_sections
+from .limits import finite_float as _finite_float
+from .limits import finite_tuple as _finite_tuple
+from .world import MAX_PAYLOAD, ContactModel, Obstacle, PointForce, check_world, pack_world
 
 MassDistribution = Literal["uniform", "per_section"]
 MASS_DISTRIBUTIONS = get_args(MassDistribution)
@@ -25,14 +28,6 @@ Vec2 = tuple[float, float]
 Vec6 = tuple[float, float, float, float, float, float]
 Vec6NonNegative = tuple[NonNegative, NonNegative, NonNegative, NonNegative, NonNegative, NonNegative]
 Vec6Positive = tuple[Positive, Positive, Positive, Positive, Positive, Positive]
-
-
-class FieldError(ValueError):
-    """A ValueError about one field of a dataclass; ``field`` names it."""
-
-    def __init__(self, field: str, message: str):
-        super().__init__(message)
-        self.field = field
 
 
 # --------------------------------------------------------------------------- rules across fields
@@ -74,28 +69,6 @@ def section_mass_message(total: float, mass: float) -> str:
     )
 
 
-def _finite_tuple(name: str, value, length: int) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise FieldError(name, f"{name} must be a sequence of {length} numbers, got {value!r}") from None
-    if arr.shape != (length,):
-        raise FieldError(name, f"{name} must have {length} entries, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise FieldError(name, f"{name} must be finite, got {arr.tolist()}")
-    return tuple(float(x) for x in arr)
-
-
-def _finite_float(name: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise FieldError(name, f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise FieldError(name, f"{name} must be finite, got {x}")
-    return x
-
-
 @dataclass(frozen=True)
 class ArmParams:
     """Parameters of the planar 3-section arm, SI units.
@@ -120,6 +93,12 @@ class ArmParams:
             the arm leaving the base horizontally.
         min_length: states with a shorter section are refused and stop a
             simulation.
+        payload, loads, obstacles, contact: the arm's world (`core.world`,
+            docs/world.md): a tip point mass, point forces on the backbone
+            (`PointForce`), obstacles (`Plane`, `Disc`) and how the tube meets
+            them (`ContactModel`). Dicts are accepted for the dataclasses (what
+            `to_dict` gives). A preset file writes loads, obstacles and
+            contact as top-level tables (`octarm_app.io.world_tables`).
     """
 
     mass: Annotated[float, Meta(gt=0, description="total mass, a number > 0 [kg]")] = 1.0
@@ -147,6 +126,21 @@ class ArmParams:
     gravity: Annotated[Vec2, Meta(description="2 numbers (g_x, g_z) [m/s^2]")] = (0.0, 0.0)
     min_length: Annotated[float, Meta(gt=0, description="smallest section length, a number > 0 [m]")] = (
         MIN_SECTION_LENGTH
+    )
+    payload: Annotated[
+        float,
+        Meta(ge=0, le=MAX_PAYLOAD, description=f"tip point mass, a number in [0, {MAX_PAYLOAD:g}] [kg]"),
+    ] = 0.0
+    loads: Annotated[
+        tuple[PointForce, ...],
+        Meta(max_length=layout.MAX_LOADS, description=f"at most {layout.MAX_LOADS} point forces"),
+    ] = ()
+    obstacles: Annotated[
+        tuple[Obstacle, ...],
+        Meta(max_length=layout.MAX_OBSTACLES, description=f"at most {layout.MAX_OBSTACLES} obstacles"),
+    ] = ()
+    contact: Annotated[ContactModel, Meta(description="the contact model")] = field(
+        default_factory=ContactModel
     )
 
     def __post_init__(self) -> None:
@@ -190,6 +184,9 @@ class ArmParams:
         if rest_pose_too_short(np.array(rest_pose), min_length):
             raise FieldError("rest_pose", rest_pose_message(rest_pose, min_length))
         gravity = _finite_tuple("gravity", self.gravity, 2)
+        payload, loads, obstacles, contact = check_world(
+            self.payload, self.loads, self.obstacles, self.contact
+        )
         set_(self, "mass", mass)
         set_(self, "radius", radius)
         set_(self, "min_length", min_length)
@@ -198,6 +195,10 @@ class ArmParams:
         set_(self, "damping", damping)
         set_(self, "rest_pose", rest_pose)
         set_(self, "gravity", gravity)
+        set_(self, "payload", payload)
+        set_(self, "loads", loads)
+        set_(self, "obstacles", obstacles)
+        set_(self, "contact", contact)
 
     @property
     def masses(self) -> tuple[float, float, float] | None:
@@ -226,6 +227,7 @@ class ArmParams:
         v[layout.P_REST : layout.P_REST + 6] = self.rest_pose
         v[layout.P_DAMPING : layout.P_DAMPING + 6] = self.damping
         v[layout.P_MIN_LENGTH] = self.min_length
+        pack_world(v, (self.payload, self.loads, self.obstacles, self.contact))
         v.setflags(write=False)
         return v
 
@@ -240,15 +242,19 @@ class ArmParams:
         return self._vector.copy()
 
     def to_dict(self) -> dict:
-        """Plain-Python fields (JSON-ready); `ArmParams(**d)` rebuilds it."""
+        """Plain-Python fields (JSON-ready: lists and dicts); `ArmParams(**d)` rebuilds it."""
         d = asdict(self)
         for key, value in d.items():
             if isinstance(value, tuple):
                 d[key] = list(value)
+        d["loads"] = [load.to_dict() for load in self.loads]
+        d["obstacles"] = [obstacle.to_dict() for obstacle in self.obstacles]
+        d["contact"] = self.contact.to_dict()
         return d
 
     def replace(self, **changes) -> ArmParams:
-        """A copy with some fields changed (validated like a new instance)."""
+        """A copy with some fields changed (validated like a new instance). A world field takes its
+        dataclasses or their dicts (``contact={"stiffness": 1e5}``: a ContactModel, the rest default)."""
         d = self.to_dict()
         d.update(changes)
         if d.get("mass_distribution") == "uniform":
