@@ -32,6 +32,7 @@ from ..io.presets import (
     preset_from_raw,
 )
 from ..io.schema import DocumentError, ErrorContext, format_path
+from ..io.world_tables import WORLD_TABLES, world_document
 from ..kernels import layout
 from ..sweeps.keys import Key, materialize, parse_path, resolve
 from .record import FitInputError
@@ -82,9 +83,10 @@ def base_document(base: str | os.PathLike | Preset) -> tuple[Preset, dict]:
 
 
 def with_params(preset: Preset, raw: dict, params: ArmParams) -> tuple[Preset, dict]:
-    """The base preset and document with all of ``params`` in its [params] table."""
-    doc = copy.deepcopy(raw)
-    doc["params"] = {k: v for k, v in params.to_dict().items() if v is not None}
+    """The base preset and document with all of ``params`` in its [params] table and its world's tables
+    (those replace the base's: `io.world_tables.world_document`)."""
+    doc = {k: v for k, v in copy.deepcopy(raw).items() if k not in WORLD_TABLES}
+    doc.update(world_document(params))
     try:
         return preset_from_raw(doc, preset.source, preset.name), doc
     except PresetError as exc:

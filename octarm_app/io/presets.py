@@ -11,6 +11,8 @@ A preset file has a top-level ``description`` (one line) and the tables
     [controller] a closed loop instead of the inputs (optional): the fields of
                 `octarm_app.core.control.Controller`, e.g. kind = "tip_impedance",
                 target = [0.75, 0.25] or path = {kind = "circle", ...}
+    [[loads]], [[obstacles]], [contact]  the arm's world (optional; `octarm_app.io.world_tables`,
+                docs/world.md): tip payloads and point forces, planes and discs, the contact model
 
 for example::
 
@@ -64,9 +66,11 @@ from ..core.model import mass_matrix
 from ..core.params import ArmParams, Vec6, Vec6Positive
 from ..core.preset import Preset
 from ..core.schedule import OverlapError, Schedule, Segment
+from ..core.world import ContactModel, Obstacle
 from ..kernels.layout import CHANNEL_NAMES, METHODS, Method
 from ..sim.simulate import MAX_SAMPLES, TimeGridError, grid_intervals
 from .schema import DocumentError, ErrorContext, Table, decode, format_path
+from .world_tables import LoadEntry, refuse_world_in_params, world_params
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -165,6 +169,11 @@ class _Document(Table, frozen=True):
     )
     sliders: Annotated[_Sliders, Meta(description="the browser app's slider half-ranges")] | None = None
     controller: Annotated[Controller, Meta(description="a closed loop driving the arm")] | None = None
+    loads: Annotated[tuple[LoadEntry, ...], Meta(description="tip payloads and point forces")] = ()
+    obstacles: Annotated[tuple[Obstacle, ...], Meta(description="planes and discs the arm cannot enter")] = ()
+    contact: Annotated[ContactModel, Meta(description="how the arm meets the obstacles")] = msgspec.field(
+        default_factory=ContactModel
+    )
 
 
 PRESET_SCHEMA = mi.type_info(_Document)
@@ -287,9 +296,10 @@ def preset_from_raw(raw: dict, source: str, name: str) -> Preset:
     error messages.
     """
     ctx = preset_context(source)
+    refuse_world_in_params(ctx, raw)
     doc = decode(ctx, raw, _Document)
     description = _check_description(ctx, doc.description)
-    params = doc.params
+    params = world_params(ctx, doc.params, doc.loads, doc.obstacles, doc.contact)
     _check_run(ctx, doc.run)
     _check_initial(ctx, doc.initial, params)
     schedule = _schedule(ctx, doc.inputs)

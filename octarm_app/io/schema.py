@@ -90,6 +90,9 @@ def child_type(info: mi.Type | None, key: str | int) -> mi.Type | None:
     info = unwrap(info)[0]
     if isinstance(key, str):
         return fields[key].type if fields and key in fields else None
+    if isinstance(info, mi.UnionType):  # e.g. "tip" or [section, u]: an index is into the array
+        arrays = [t for t in info.types if isinstance(unwrap(t)[0], (mi.TupleType, mi.VarTupleType))]
+        info = unwrap(arrays[0])[0] if len(arrays) == 1 else None
     if isinstance(info, mi.TupleType):
         return info.item_types[key] if key < len(info.item_types) else None
     if isinstance(info, mi.VarTupleType):
@@ -139,6 +142,8 @@ def describe_type(info: mi.Type | None, plural: bool = False) -> str:
         return f"{array} of {len(tp.item_types)} {items.pop() if len(items) == 1 else 'values'}"
     if table_fields(tp) is not None:
         return "tables" if plural else "a table"
+    if isinstance(tp, mi.UnionType):
+        return " or ".join(describe_type(t, plural) for t in tp.types if not isinstance(t, mi.NoneType))
     return "values" if plural else "a value"
 
 
