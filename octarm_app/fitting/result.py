@@ -34,7 +34,15 @@ _UNITS = {  # per array entry: lengths then curvatures
     "q0": ("m", "1/m"),
     "qd0": ("m/s", "1/(m s)"),
 }
-_SCALAR_UNITS = {"mass": "kg", "section_masses": "kg", "radius": "m", "gravity": "m/s^2", "min_length": "m"}
+_SCALAR_UNITS = {
+    "mass": "kg", "section_masses": "kg", "radius": "m", "gravity": "m/s^2", "min_length": "m",
+    "payload": "kg",
+}  # fmt: skip
+_WORLD_UNITS = {  # loads[i].*, obstacles[i].*, contact.*
+    "mass": "kg", "force": "N", "point": "m", "center": "m", "radius": "m", "stiffness": "N/m",
+    "damping": "s/m",
+    "slip_velocity": "m/s",
+}  # fmt: skip
 
 
 class FitError(RuntimeError):
@@ -49,6 +57,8 @@ def unit_of(unknown: Unknown) -> str:
         return "Hz" if path[-1] == "frequency" else "rad" if path[-1] == "phase" else (
             "N" if channel in ("tau1", "tau2", "tau3") else "N m^2"
         )  # fmt: skip
+    if path[0] in ("loads", "obstacles", "contact") and len(path) > 1:
+        return _WORLD_UNITS.get(str(path[1] if path[0] == "contact" else path[2]), "")
     name = str(path[1])
     if name in _UNITS and isinstance(path[-1], int):
         return _UNITS[name][0 if path[-1] < 3 else 1]

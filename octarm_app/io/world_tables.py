@@ -57,7 +57,9 @@ from .schema import ErrorContext, Table
 WORLD_TABLES = ("loads", "obstacles", "contact")
 """The top-level tables of the world (and the ArmParams fields a [params] table refuses)."""
 
-_AT = '"tip" (the default) or [section, u]: section a whole number 1..3, u in [0, 1]; [2, 0.5] is mid-section 2'
+_AT = (
+    '"tip" (the default) or [section, u]: section a whole number 1..3, u in [0, 1]; [2, 0.5] is mid-section 2'
+)
 
 
 class LoadEntry(Table, frozen=True):

@@ -99,10 +99,13 @@ def fast_inputs(plan: Plan, values: np.ndarray):
 
 
 def params_of(plan: Plan, values: np.ndarray) -> ArmParams:
-    """A fast-path run's ArmParams (the base's with its swept params.* values; it must be valid)."""
+    """A fast-path run's ArmParams (the base's with its swept params.* values; it must be valid).
+
+    A swept key of the world's tables (``loads``, ``obstacles``, ``contact``) is not applied: what
+    this gives is for `describe_status`, which reads params.min_length only."""
     changes: dict = {}
     for key, value in zip(plan.keys, values):
-        if key.target.kind == "param":
+        if key.target.kind == "param" and key.path[0] == "params":
             name = str(key.path[1])
             if len(key.path) == 3:
                 entries = list(changes.get(name, getattr(plan.params, name)))

@@ -8,9 +8,12 @@ as soon as the schema has it.
 
 Each key also gets a `Target`: where its value lands in what the kernels
 take. The fast path (`octarm_app.sweeps.fast_inputs`) writes a run's values straight
-into its parameter vector, initial state or schedule table; every other key
-(``run.*``, ``sliders.*``, a segment's ``start``/``end``/``rise``, tables the
-fast path does not know) is "generic": the run's document is edited and read
+into its parameter vector, initial state or schedule table (the world too:
+``params.payload``, ``loads[0].force[1]``, ``loads[0].at[1]``,
+``obstacles[1].center[0]``, ``obstacles[1].radius``, ``contact.stiffness``,
+`_world_target`); every other key
+(``run.*``, ``sliders.*``, a segment's ``start``/``end``/``rise``, a plane's
+normal, tables the fast path does not know) is "generic": the run's document is edited and read
 through `io.presets.preset_from_raw`.
 """
 
@@ -26,6 +29,7 @@ import msgspec.inspect as mi
 
 from ..io.presets import PRESET_SCHEMA
 from ..io.schema import ErrorContext, KeyPath, child_type, format_path, table_fields, unwrap
+from ..io.world_tables import WORLD_TABLES
 from ..kernels import layout
 
 _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*")
@@ -40,6 +44,15 @@ PARAM_SLOTS = {
     "damping": layout.P_DAMPING,
     "gravity": layout.P_GRAVITY,
     "min_length": layout.P_MIN_LENGTH,
+    "payload": layout.P_PAYLOAD,  # fast only as the tip's one payload (`_world_target`)
+}
+# [contact] fields -> their slot (fast only with obstacles: without, the vector holds zeros there).
+CONTACT_SLOTS = {
+    "stiffness": layout.P_CONTACT_STIFFNESS,
+    "damping": layout.P_CONTACT_DAMPING,
+    "friction": layout.P_FRICTION,
+    "slip_velocity": layout.P_SLIP_VELOCITY,
+    "points_per_section": layout.P_CONTACT_POINTS,
 }
 # Segment fields the fast path writes into the schedule table; start, end and rise move
 # breakpoints or are checked against each other, so they take the generic path.
@@ -151,7 +164,47 @@ def set_value(raw: dict, path: KeyPath, value: float) -> None:
     node[path[-1]] = value
 
 
+def _payload_sources(raw: dict) -> int:
+    params, loads = raw.get("params", {}), raw.get("loads", [])
+    return ("payload" in params) + sum(isinstance(e, dict) and e.get("kind") == "payload" for e in loads)
+
+
+def _world_target(raw: dict, path: KeyPath) -> Target:
+    """The slot of a world key (``params.payload``, ``loads[i].*``, ``obstacles[i].*``, ``contact.*``),
+    where the vector holds the value as it is; "generic" where it does not (a payload that sums with
+    another, a load's section, a plane's normal: it is normalized)."""
+    head, n = path[0], len(path)
+    if path == ("params", "payload"):
+        alone = _payload_sources(raw) - ("payload" in raw.get("params", {})) == 0
+        return Target("param", layout.P_PAYLOAD) if alone else Target("generic")
+    if head == "contact" and n == 2 and path[1] in CONTACT_SLOTS and raw.get("obstacles"):
+        return Target("param", CONTACT_SLOTS[str(path[1])])
+    if head not in ("loads", "obstacles") or n < 3 or not isinstance(path[1], int):
+        return Target("generic")
+    i, name, index = path[1], path[2], path[3] if n == 4 else None
+    entries = raw.get(str(head), [])
+    entry = entries[i]
+    if head == "loads" and entry.get("kind") == "payload" and path[2:] == ("mass",):
+        alone = _payload_sources(raw) == 1
+        return Target("param", layout.P_PAYLOAD) if alone else Target("generic")
+    if head == "loads" and entry.get("kind") == "force" and isinstance(index, int):
+        row = layout.P_LOADS + layout.LOAD_SIZE * sum(e.get("kind") == "force" for e in entries[:i])
+        if name == "force":
+            return Target("param", row + 2 + index)
+        if name == "at" and index == 1:
+            return Target("param", row + 1)
+    if head == "obstacles":
+        row = layout.P_OBSTACLES + layout.OBSTACLE_SIZE * i
+        if name in ("center", "point") and isinstance(index, int):
+            return Target("param", row + 1 + index)
+        if name == "radius" and n == 3:
+            return Target("param", row + 3)
+    return Target("generic")
+
+
 def _target(raw: dict, path: KeyPath) -> Target:
+    if path[0] in WORLD_TABLES or path == ("params", "payload"):
+        return _world_target(raw, path)
     if len(path) == 3 and path[0] == "params" and path[1] in PARAM_SLOTS and isinstance(path[2], int):
         return Target("param", PARAM_SLOTS[path[1]] + path[2])
     if len(path) == 2 and path[0] == "params" and path[1] in PARAM_SLOTS:
@@ -180,6 +233,8 @@ def resolve(ctx: ErrorContext, where: KeyPath, text: str, raw: dict) -> Key:
         raise ctx.error(
             where, f"{text!r} is not a key path", "e.g. params.mass, initial.q0[2], inputs.tau3[0].value"
         )
+    if path[0] == "params" and len(path) > 1 and path[1] in WORLD_TABLES:
+        raise ctx.error(where, f"{text}: the world is not in [params]", f"e.g. {format_path(path[1:])}")
     try:
         value = materialize(raw, path)
     except LookupError as exc:

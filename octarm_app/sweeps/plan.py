@@ -32,6 +32,7 @@ from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory, describe_status
 from ..io.presets import PresetError, preset_from_raw
+from ..io.world_tables import WORLD_TABLES
 from ..kernels import batch as kb
 from ..kernels import layout
 from ..kernels.arm import trajectory_outputs_kernel
@@ -56,10 +57,11 @@ SUMMARY_NUMBERS = (  # float columns of a summary row, after run, the keys and s
 )
 SUMMARY_COUNTS = ("steps", "rejected_steps", "rhs_evaluations")
 TRAJECTORY_NUMBERS = _SAMPLE[: layout.SAMPLE_TAU.stop] + _SAMPLE[layout.SAMPLE_OUTPUTS][:3]  # up to the tip
-# The tables of a preset document that the fast path reproduces (the batch kernel runs params,
-# initial, run and inputs; description and sliders do not change a run). A base preset with any
+# The tables of a preset document that the fast path reproduces (the batch kernel runs params and
+# the world's tables, all in the parameter vector, initial, run and inputs; description and sliders
+# do not change a run). A base preset with any
 # other table (a [controller], say) takes the generic path, which runs what simulate_preset runs.
-FAST_TABLES = frozenset({"description", "params", "initial", "run", "inputs", "sliders"})
+FAST_TABLES = frozenset({"description", "params", "initial", "run", "inputs", "sliders", *WORLD_TABLES})
 
 
 @dataclass(frozen=True, eq=False)
