@@ -102,7 +102,7 @@ def refuse_world_in_params(ctx: ErrorContext, raw: dict) -> None:
             table = f"[[{key}]]" if key != "contact" else f"[{key}]"
             raise ctx.error(
                 ("params", key),
-                f"the arm's {key} are written in a top-level {table} table, not in [params]",
+                f"{key} is a top-level {table} table of the file, not a key of [params]",
                 "",
             )
 
