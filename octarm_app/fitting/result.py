@@ -57,7 +57,7 @@ def unit_of(unknown: Unknown) -> str:
         return "Hz" if path[-1] == "frequency" else "rad" if path[-1] == "phase" else (
             "N" if channel in ("tau1", "tau2", "tau3") else "N m^2"
         )  # fmt: skip
-    if path[0] in ("loads", "obstacles", "contact") and len(path) > 1:
+    if path[0] in ("loads", "obstacles", "contact"):  # a numeric leaf: contact.x, loads[i].x, ...
         return _WORLD_UNITS.get(str(path[1] if path[0] == "contact" else path[2]), "")
     name = str(path[1])
     if name in _UNITS and isinstance(path[-1], int):
