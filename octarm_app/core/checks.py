@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kernels.world import contact_dissipation
 from .model import coriolis_matrix, energy, mass_matrix, tip_pose
 from .modes import modes
 from .params import ArmParams
@@ -100,7 +101,8 @@ class TrajectoryChecks:
     min_det_mass_matrix: smallest det M(q) over the samples checked.
     max_skew_residual: largest `skew_residual` over the samples checked.
     energy_balance_error: max over time of |E(t) - E(0) - W(t)| / max(E scale),
-        where E = K + U and W is the work of tau minus the damping loss,
+        where E = K + U and W is the work of tau minus the damping loss (and the
+        contact damping's and friction's, `kernels.world.contact_dissipation`),
         integrated from the samples by the trapezoidal rule (so it includes a
         discretisation error ~dt^2); for a run whose inputs were sampled and
         held (``info["input_hold"] == "zero-order"``: a controller), each
@@ -137,6 +139,12 @@ def energy_balance_error(traj: Trajectory) -> float:
     else:
         power = np.einsum("ij,ij->i", traj.tau - damping * traj.qd, traj.qd)
         steps = 0.5 * (power[1:] + power[:-1]) * np.diff(traj.t)
+    if traj.params.obstacles:
+        lost = np.empty(len(traj))
+        contact_dissipation(
+            np.ascontiguousarray(traj.q), np.ascontiguousarray(traj.qd), traj.params.to_vector(), lost
+        )
+        steps += 0.5 * (lost[1:] + lost[:-1]) * np.diff(traj.t)
     work = np.concatenate([[0.0], np.cumsum(steps)])
     scale = max(
         float(np.max(np.abs(traj.kinetic_energy))),

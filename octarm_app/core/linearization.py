@@ -15,6 +15,7 @@ import numpy as np
 import scipy.linalg
 
 from ..kernels.linearize import terms_jacobians
+from ..kernels.world import load_stiffness
 from .arguments import check_configuration, vector6
 from .params import ArmParams
 
@@ -26,11 +27,11 @@ class TermJacobians(NamedTuple):
 
     mass: np.ndarray  # (6, 6) M(q)
     bias: np.ndarray  # (6,) h = V(q, q') q' [N, N m^2]
-    gravity: np.ndarray  # (6,) G(q) [N, N m^2]
+    gravity: np.ndarray  # (6,) G(q) - sum J^T F: gravity and the constant point forces [N, N m^2]
     d_mass: np.ndarray  # (6, 6, 6): [l] = dM/dq_l
     d_bias_dq: np.ndarray  # (6, 6): [a, l] = dh_a/dq_l
     d_bias_dqd: np.ndarray  # (6, 6): [a, l] = dh_a/dq'_l
-    d_gravity_dq: np.ndarray  # (6, 6): [a, l] = dG_a/dq_l
+    d_gravity_dq: np.ndarray  # (6, 6): [a, l] = dG_a/dq_l (with the point forces')
 
 
 class StateSpace(NamedTuple):
@@ -49,6 +50,12 @@ def check_params(params) -> ArmParams:
     """``params`` if it is an `ArmParams`, else a TypeError naming it."""
     if not isinstance(params, ArmParams):
         raise TypeError(f"params must be an ArmParams, got {type(params).__name__}")
+    if params.obstacles:
+        raise ValueError(
+            f"params.obstacles: {len(params.obstacles)} obstacle(s), but equilibria and linearizations "
+            "model no contact (its forces are not smooth); remove the obstacles, or find a resting "
+            "pose by simulating with damping"
+        )
     return params
 
 
@@ -58,7 +65,14 @@ def term_jacobians(q: np.ndarray, qd: np.ndarray, params: ArmParams) -> TermJaco
         np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6, 6)),
         np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6)),
     )  # fmt: skip
-    terms_jacobians(q, qd, params.to_vector(), *out)
+    pvec = params.to_vector()
+    terms_jacobians(q, qd, pvec, *out)
+    if params.loads:
+        # A constant point force is conservative (potential -F . p): it joins gravity's static force.
+        forces, stiffness = np.empty(6), np.empty((6, 6))
+        load_stiffness(q, pvec, forces, stiffness)
+        out.gravity[:] -= forces
+        out.d_gravity_dq[:] -= stiffness
     return out
 
 

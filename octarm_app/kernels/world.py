@@ -42,6 +42,7 @@ from .layout import (
     P_SLIP_VELOCITY,
 )
 
+_COMPLEX_STEP = 1e-30  # as arm.COMPLEX_STEP
 _MIN_DISTANCE = 1e-12  # [m] a point this close to a disc's centre has no normal: it is left alone
 
 
@@ -49,28 +50,32 @@ _MIN_DISTANCE = 1e-12  # [m] a point this close to a disc's centre has no normal
 def point_jacobian(q, section, u, J):
     """Fill J (2, 6) with d(x, z)/dq of the material point (section, u); returns its (x, z) [m].
 
+    Accepts complex ``q`` and ``J`` (complex-step derivatives of the point forces).
+
     ``section`` is 0-based. Columns of later sections are zero. For an earlier
     section l, dp/dd_l = R(phi_l) [cos theta_l, sin theta_l] + k_l perp(p - P_(l+1))
     and dp/dk_l = R(phi_l) d_l^2 [S'(theta_l), C'(theta_l)] + d_l perp(p - P_(l+1))
     (as `kinematics.tip_jacobian`); for the section itself, R(phi_i) dw_i(u)/d(d_i, k_i).
     """
+    J[0, 0] = 0.0
+    zero = J[0, 0]  # of J's type: complex for the complex-step derivatives of `load_stiffness`
     for r in range(2):
         for c in range(N_DOF):
-            J[r, c] = 0.0
-    px = 0.0
-    pz = 0.0
-    phi = 0.0
-    pivots = np.empty((3, 2))
+            J[r, c] = zero
+    px = zero
+    pz = zero
+    phi = zero
+    pivots = np.empty((3, 2), dtype=J.dtype)
     for i in range(section + 1):
         d = q[i]
         k = q[3 + i]
         ui = u if i == section else 1.0
         a = ui * k * d
-        c = math.cos(a)
-        s = math.sin(a)
-        wx, wz, wdx, wdz, wkx, wkz, _, _, _, _ = _local_point(ui, d, k, 0.0, 0.0, c, s)
-        cf = math.cos(phi)
-        sf = math.sin(phi)
+        c = np.cos(a)
+        s = np.sin(a)
+        wx, wz, wdx, wdz, wkx, wkz, _, _, _, _ = _local_point(ui, d, k, zero, zero, c, s)
+        cf = np.cos(phi)
+        sf = np.sin(phi)
         J[0, i] = cf * wdx - sf * wdz
         J[1, i] = sf * wdx + cf * wdz
         J[0, 3 + i] = cf * wkx - sf * wkz
@@ -226,6 +231,34 @@ def world_force(q, qd, pvec, out):
 
 
 @kernel
+def load_forces(q, pvec, out):
+    """Fill ``out`` (6) with the point forces' generalized force sum J(i, u)^T F (complex q allowed)."""
+    J = np.empty((2, N_DOF), dtype=out.dtype)
+    for c in range(N_DOF):
+        out[c] = 0.0
+    for r in range(int(pvec[P_N_LOADS])):
+        row = P_LOADS + r * LOAD_SIZE
+        point_jacobian(q, int(pvec[row]), pvec[row + 1], J)
+        _add_force(J, pvec[row + 2], pvec[row + 3], out)
+
+
+@kernel
+def load_stiffness(q, pvec, out, dQ):
+    """``out`` (6): the point forces' generalized force at q; ``dQ[a, l]`` = d out_a / dq_l (6x6), by
+    complex steps (exact to rounding: nothing is subtracted)."""
+    load_forces(q, pvec, out)
+    qc = np.empty(N_DOF, dtype=np.complex128)
+    Qc = np.empty(N_DOF, dtype=np.complex128)
+    for l in range(N_DOF):
+        for j in range(N_DOF):
+            qc[j] = q[j]
+        qc[l] += 1j * _COMPLEX_STEP
+        load_forces(qc, pvec, Qc)
+        for a in range(N_DOF):
+            dQ[a, l] = Qc[a].imag / _COMPLEX_STEP
+
+
+@kernel
 def world_potential(q, pvec):
     """Potential energy [J] of the constant point forces (-F . p) and of the contact springs
     (k_c delta^2 / 2 at each point in contact)."""
@@ -262,3 +295,25 @@ def world_potential(q, pvec):
         pz += d * (sf * S + cf * C)
         phi += k * d
     return potential
+
+
+@kernel
+def contact_dissipation(qs, qds, pvec, out):
+    """out[n] = q'^T (Q_contact - Q_elastic) [W] at each sample (qs, qds: (n, 6)): the power of the
+    contact damping and friction, <= 0 (the elastic part is in `world_potential`)."""
+    elastic = pvec.copy()
+    elastic[P_CONTACT_DAMPING] = 0.0
+    elastic[P_FRICTION] = 0.0
+    full = np.empty(N_DOF)
+    spring = np.empty(N_DOF)
+    summary = np.empty((0, 3))
+    for n in range(qs.shape[0]):
+        for c in range(N_DOF):
+            full[c] = 0.0
+            spring[c] = 0.0
+        world_contacts(qs[n], qds[n], pvec, full, summary)
+        world_contacts(qs[n], qds[n], elastic, spring, summary)
+        power = 0.0
+        for c in range(N_DOF):
+            power += qds[n, c] * (full[c] - spring[c])
+        out[n] = power

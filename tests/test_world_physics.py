@@ -1,0 +1,113 @@
+"""The arm's world through the public API: statics under loads, resting on a floor, the energy balance.
+
+A long damped run must come to rest where the static solve (`equilibrium`, an
+independent Newton-type solve of K (q - q0) + G(q) - J^T F = 0) puts it; an arm
+let down onto a floor must come to rest on it, sinking no deeper than its
+weight over the contact stiffness; the energy balance of `check_trajectory`
+must close with contact damping and friction taking energy away.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from octarm_app import ArmParams, equilibrium, linearize, simulate
+from octarm_app.core.checks import check_trajectory
+from octarm_app.core.model import forward_dynamics
+from octarm_app.core.world import ContactModel, Plane, PointForce
+from octarm_app.kernels import world
+
+SPRINGS = (200.0, 200.0, 200.0, 2.0, 2.0, 2.0)
+DAMPING = (20.0, 20.0, 20.0, 0.2, 0.2, 0.2)
+
+
+@pytest.mark.parametrize(
+    "world_params",
+    [
+        {"payload": 0.25},
+        {"loads": (PointForce(at=(3, 1.0), force=(0.6, 1.2)),)},
+        {
+            "payload": 0.1,
+            "loads": (PointForce(at=(2, 0.5), force=(-1.0, 0.4)), PointForce(force=(0.0, -0.5))),
+        },
+    ],
+    ids=["payload", "tip force", "payload and two forces"],
+)
+def test_a_damped_run_comes_to_rest_at_the_static_solution(world_params):
+    params = ArmParams(gravity=(0.0, -9.81), stiffness=SPRINGS, damping=DAMPING, **world_params)
+    eq = equilibrium(params, np.zeros(6))
+    assert eq.stable
+    bare = equilibrium(ArmParams(gravity=(0.0, -9.81), stiffness=SPRINGS, damping=DAMPING), np.zeros(6))
+    assert np.max(np.abs(eq.q - bare.q)) > 1e-3  # the loads really move the pose
+    traj = simulate(params, params.rest_pose, t_end=30.0, dt=0.05, method="adaptive", rtol=1e-10, atol=1e-12)
+    assert np.max(np.abs(traj.qd[-1])) < 1e-9
+    np.testing.assert_allclose(traj.q[-1], eq.q, rtol=0, atol=1e-6)
+
+
+def test_linearization_includes_the_point_forces_stiffness():
+    """A of `linearize` against central differences of the forward dynamics, with point forces."""
+    params = ArmParams(
+        gravity=(0.0, -9.81),
+        stiffness=SPRINGS,
+        payload=0.2,
+        loads=(PointForce(at=(3, 1.0), force=(3.0, 4.0)), PointForce(at=(1, 0.3), force=(-2.0, 1.0))),
+    )
+    q = np.array([0.3, 0.28, 0.33, 0.7, -0.9, 1.4])
+    qd = np.array([0.05, -0.1, 0.02, 0.3, 0.2, -0.4])
+    tau = np.array([1.0, 0.0, -1.0, 0.1, 0.0, 0.05])
+    A = linearize(params, q, qd, tau).A
+    h = 1e-6
+    for col in range(6):
+        e = np.eye(6)[col] * h
+        fd = (forward_dynamics(q + e, qd, tau, params) - forward_dynamics(q - e, qd, tau, params)) / (2 * h)
+        np.testing.assert_allclose(A[6:, col], fd, rtol=1e-6, atol=1e-6 * np.abs(A[6:, :6]).max())
+
+
+def test_equilibria_and_linearizations_refuse_obstacles_by_name():
+    params = ArmParams(
+        gravity=(0.0, -9.81), stiffness=SPRINGS, obstacles=(Plane(point=(0.0, -0.3), normal=(0.0, 1.0)),)
+    )
+    with pytest.raises(ValueError, match=r"params\.obstacles"):
+        equilibrium(params, np.zeros(6))
+    with pytest.raises(ValueError, match=r"params\.obstacles"):
+        linearize(params, params.rest_pose, np.zeros(6), np.zeros(6))
+
+
+def _lowest_point(q, radius):
+    J = np.empty((2, 6))
+    zs = [world.point_jacobian(q, i, u, J)[1] for i in range(3) for u in np.linspace(0.0, 1.0, 65)]
+    return min(zs) - radius
+
+
+def test_an_arm_let_down_onto_a_floor_comes_to_rest_on_it():
+    """Soft curvature springs, gravity, a floor 12 cm below the base: the arm sags onto the floor and
+    stops there, static, sunk no deeper than its weight over the contact stiffness, and the energy
+    balance closes with the contact damping and friction (docs/world.md, Contact)."""
+    contact = ContactModel(stiffness=2.0e4, damping=0.3, friction=0.4)
+    params = ArmParams(
+        gravity=(0.0, -9.81),
+        stiffness=(300.0, 300.0, 300.0, 0.3, 0.3, 0.3),
+        damping=(5.0, 5.0, 5.0, 0.05, 0.05, 0.05),
+        payload=0.05,
+        obstacles=(Plane(point=(0.0, -0.12), normal=(0.0, 1.0)),),
+        contact=contact,
+    )
+    q0 = np.array([0.3, 0.3, 0.3, 0.0, 0.0, 0.0])
+    traj = simulate(params, q0, t_end=6.0, dt=0.002, method="adaptive", rtol=1e-8, atol=1e-10)
+    q_end, qd_end = traj.q[-1], traj.qd[-1]
+    touching = world.world_contacts(q_end, qd_end, params.to_vector(), np.zeros(6), np.empty((1, 3)))
+    assert touching > 0, "the arm does not rest on the floor"
+    assert np.max(np.abs(qd_end)) < 1e-4
+    assert np.max(np.abs(forward_dynamics(q_end, qd_end, np.zeros(6), params))) < 1e-2  # static
+    depth = -0.12 - min(_lowest_point(q, params.radius) for q in traj.q[len(traj) // 2 :])
+    bound = (params.mass + params.payload) * 9.81 / contact.stiffness
+    assert 0.0 < depth <= bound
+    # The balance closes: its error is the trapezoidal rule's, ~dt^2 (a missing term would not shrink).
+    errors = [
+        check_trajectory(
+            simulate(params, q0, t_end=2.0, dt=dt, method="adaptive", rtol=1e-10, atol=1e-12)
+        ).energy_balance_error
+        for dt in (2e-3, 5e-4)
+    ]
+    assert errors[1] < errors[0] / 8 and errors[1] < 2e-3, errors
