@@ -34,6 +34,9 @@ SHIPPED = {
     "straight_start",
     "control_tip_setpoint",
     "control_tip_circle",
+    "world_payload_lift",
+    "world_floor_rest",
+    "world_disc_push",
 }
 MAX_SKEW = 1e-6
 MAX_ENERGY_ERROR = 1e-3
