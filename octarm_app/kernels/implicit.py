@@ -128,6 +128,7 @@ SAFETY = 0.9
 MIN_FACTOR = 0.2
 MAX_FACTOR = 6.0
 MAX_JACOBIAN_AGE = 8  # steps a carried-over Jacobian may serve (``reuse``)
+JACOBIAN_REUSE = 0.0  # the default ``reuse``: a fresh Jacobian every step (see the module docstring)
 
 
 @kernel

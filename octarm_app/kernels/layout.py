@@ -62,7 +62,7 @@ STATUS_STEP_BUDGET = 5  # the adaptive integrator used its step budget (max_step
 
 
 # Integration methods of `octarm_app.sim.simulate` (and of preset files' run.method).
-Method = Literal["rk4", "adaptive", "scipy"]
+Method = Literal["rk4", "adaptive", "implicit", "scipy"]
 METHODS: tuple[str, ...] = get_args(Method)
 
 # Input schedule table (`octarm_app.core.schedule.Schedule.table`): one row per segment.

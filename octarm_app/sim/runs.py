@@ -19,6 +19,7 @@ from ..core.params import ArmParams
 from ..core.schedule import constant_table
 from ..core.trajectory import SimulationError, Trajectory, describe_status
 from ..kernels import control as kc
+from ..kernels import implicit as kim
 from ..kernels import integrators as ki
 from ..kernels import layout
 from .scipy_run import run_scipy
@@ -49,7 +50,8 @@ def run_schedule(
     sample (the same steps as one call); "adaptive" advances one walk
     (`kernels.integrators.dp54_samples`) chunk by chunk, so that its step size,
     step budget and smallest step carry over and no step ends at a chunk's
-    edge; "scipy" runs in one piece and reports from inside the solver.
+    edge, and "implicit" its Rodas4 walk (`kernels.implicit.ros_samples`) the
+    same way; "scipy" runs in one piece and reports from inside the solver.
     """
     n = t_grid.shape[0]
     out_y, out_tau, stats = _outputs(n)
@@ -76,9 +78,11 @@ def run_schedule(
         stats[0] = written - 1
         stats[2] = 4 * (written - 1)
         return written, status, out_y, out_tau, stats
-    walk = ki.dp54_walk()
     h_init = ki.first_step(t_grid[0], t_grid[-1])
     h_min = ki.min_step(t_grid[-1])
+    if method == "implicit":
+        return _run_implicit(y0, t_grid, table, breaks, pvec, rtol, atol, max_steps, progress, h_init, h_min)
+    walk = ki.dp54_walk()
     written = 1
     status = ki.dp54_start(y0, t_grid, breaks, pvec, table, h_init, out_y, out_tau, walk)
     for a in chunks:
@@ -88,6 +92,29 @@ def run_schedule(
         written, status = ki.dp54_samples(
             t_grid, a + 1, b + 1, breaks, pvec, table, rtol, atol, h_min, max_steps, out_y, out_tau, walk
         )
+        if status == layout.STATUS_OK and progress is not None:
+            progress(float(t_grid[b]), t_end)
+    stats[:] = walk[1][:3]
+    return written, status, out_y, out_tau, stats
+
+
+def _run_implicit(y0, t_grid, table, breaks, pvec, rtol, atol, max_steps, progress, h_init, h_min):
+    """`run_schedule`'s "implicit": one Rodas4 walk advanced chunk by chunk."""
+    n = t_grid.shape[0]
+    out_y, out_tau, stats = _outputs(n)
+    t_end = float(t_grid[-1])
+    chunks = _chunks(n, progress)
+    walk = kim.ros_walk()
+    written = 1
+    status = kim.ros_start(y0, t_grid, breaks, pvec, table, h_init, out_y, out_tau, walk)
+    for a in chunks:
+        if status != layout.STATUS_OK:
+            break
+        b = min(a + chunks.step, n - 1)
+        written, status = kim.ros_samples(
+            t_grid, a + 1, b + 1, breaks, pvec, table, rtol, atol, h_min, max_steps, kim.JACOBIAN_REUSE,
+            out_y, out_tau, walk,
+        )  # fmt: skip
         if status == layout.STATUS_OK and progress is not None:
             progress(float(t_grid[b]), t_end)
     stats[:] = walk[1][:3]
@@ -145,7 +172,7 @@ def run_controlled(
     The step size (step_io), the remaining step budget and the smallest step
     (that of the whole run) carry over from chunk to chunk.
     """
-    if method not in ("rk4", "adaptive"):
+    if method not in ("rk4", "adaptive"):  # the closed-loop kernel has no "implicit" (yet)
         raise ValueError(f"a controller runs with method 'rk4' or 'adaptive', got {method!r}")
     cvec = control_vector(controller, params, y0[:6])
     cstate = new_state()

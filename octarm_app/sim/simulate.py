@@ -104,18 +104,20 @@ def simulate(
         Duration [s], > 0 and a whole multiple of ``dt`` (default 5.0).
     dt : float, optional
         Sample spacing [s], > 0 (default 1e-3); also the step of "rk4".
-    method : {"rk4", "adaptive", "scipy"}, optional
+    method : {"rk4", "adaptive", "implicit", "scipy"}, optional
         "rk4" (classical Runge-Kutta, fixed step dt; the default), "adaptive"
         (Dormand-Prince 5(4) with error control; dt is only the output
-        spacing) or "scipy" (``scipy.integrate.solve_ivp`` DOP853 over the same
+        spacing), "implicit" (the linearly implicit Rosenbrock method Rodas4,
+        error-controlled, for stiff arms: short sections, strong damping,
+        contact; `octarm_app.kernels.implicit`) or "scipy" (``scipy.integrate.solve_ivp`` DOP853 over the same
         right-hand side, the validation reference).
     rtol, atol : float, optional
-        Relative and absolute tolerances, > 0, of "adaptive" and "scipy"
+        Relative and absolute tolerances, > 0, of "adaptive", "implicit" and "scipy"
         (defaults `DEFAULT_RTOL` = 1e-8 and `DEFAULT_ATOL` = 1e-10). The error
         of each state entry is measured against atol + rtol |y|, so atol is in
         the entry's units ([m], [1/m], [m/s], [1/(m s)]).
     max_steps : int, optional
-        Step budget of "adaptive", accepted plus rejected steps (default
+        Step budget of "adaptive" and "implicit", accepted plus rejected steps (default
         `DEFAULT_MAX_STEPS` = 10,000,000).
     progress : callable, optional
         ``progress(t_done, t_end)`` [s, s]. If given, it is called after
@@ -157,7 +159,7 @@ def simulate(
     SimulationError
         If the state leaves the model's domain (MODEL.md, Validity): a section
         reaches ``params.min_length``, the state stops being finite or M stops
-        being positive definite; or if "adaptive" spends ``max_steps`` or its
+        being positive definite; or if "adaptive" or "implicit" spends ``max_steps`` or its
         step collapses. Its ``trajectory`` holds every valid sample up to the
         stop, its ``status`` the reason's code (`kernels.layout`), and its
         message says what to do.
@@ -225,7 +227,7 @@ def simulate_preset(
         Duration [s]; None (default) takes the preset's.
     dt : float, optional
         Sample spacing [s]; None (default) takes the preset's.
-    method : {"rk4", "adaptive", "scipy"}, optional
+    method : {"rk4", "adaptive", "implicit", "scipy"}, optional
         Integrator; None (default) takes the preset's.
     **kw
         ``rtol``, ``atol``, ``max_steps`` and ``progress``, passed to `simulate`.

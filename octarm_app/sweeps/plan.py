@@ -71,8 +71,9 @@ class Plan:
     keys : tuple of Key
     fast : bool
         Whether every key has a fast-path target.
-    method : {"rk4", "adaptive", "scipy"}
-        The integrator (the base preset's, or the override); "scipy" takes the generic path.
+    method : {"rk4", "adaptive", "implicit", "scipy"}
+        The integrator (the base preset's, or the override); "scipy" and "implicit" take the generic
+        path (the batch kernel runs RK4 and DP5(4)).
     base_raw : dict
         The base preset's TOML document.
     source, name : str
@@ -110,7 +111,7 @@ class Plan:
         cls, keys: tuple[Key, ...], base: Preset, base_raw: dict, method: Method, stride_s: float | None
     ):
         fast = (
-            method != "scipy"
+            method not in ("scipy", "implicit")  # the batch kernel runs RK4 and DP5(4) only
             and set(base_raw) <= FAST_TABLES
             and all(k.target.kind != "generic" for k in keys)
         )

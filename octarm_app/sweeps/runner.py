@@ -236,7 +236,7 @@ def sweep(
         None (default): run on this machine. A Dask scheduler's address
         (``"tcp://host:8786"``), or "local" for a LocalCluster started for this
         sweep (needs the ``dask`` extra).
-    method : {"rk4", "adaptive", "scipy"}, optional
+    method : {"rk4", "adaptive", "implicit", "scipy"}, optional
         Integrator for every run; None (default) takes the base preset's.
     progress : bool, optional
         Show a progress bar on stderr (runs done, runs/s, ETA). Default False.

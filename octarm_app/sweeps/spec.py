@@ -17,7 +17,8 @@ A sweep file is TOML::
     [outputs]
     trajectory_every = 0.05           # optional [s]: keep every so many seconds of each trajectory
     [run]                             # optional: change the base preset's [run] for every run
-    t_end = 5.0                       # [s]; also dt [s] and method ("rk4" | "adaptive" | "scipy")
+    t_end = 5.0                       # [s]; also dt [s] and method ("rk4" | "adaptive" | "implicit" |
+                                      # "scipy")
 
 It is decoded like a preset (`octarm_app.io.schema`): msgspec Structs whose
 annotations are the schema, and a `SweepError` that names the file, the key
