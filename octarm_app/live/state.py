@@ -24,6 +24,7 @@ from ..core.user_controller import UserController
 from ..kernels.layout import SAMPLE_T
 from .control import LiveControl, python_period_samples
 from .inputs import tau_inputs
+from .integrator_choice import IntegratorChoice
 from .param_log import ParamLog
 from .recorder import Recorder, sample_rows
 
@@ -95,7 +96,9 @@ class LiveState:
         self.events: deque[dict] = deque(maxlen=MAX_EVENTS)
         self.param_log = ParamLog(self.params, PHYSICS_DT, RECORD_EVERY)
         self.recorder.clear()
-        self.step_size = np.array([PHYSICS_DT])  # [s] the integrator's, carried from tick to tick
+        self.step_size = np.array([PHYSICS_DT])  # [s] DP5(4)'s step, carried from tick to tick
+        self.implicit_step = np.array([PHYSICS_DT])  # [s] Rodas4's
+        self.integrator = IntegratorChoice()  # which of the two the next tick runs (the engine thread's)
         self.steps_accepted = 0
         self.steps_rejected = 0
         if record_now:

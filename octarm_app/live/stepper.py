@@ -1,9 +1,12 @@
 """One tick of live physics: `Stepper.advance` integrates outside the engine's lock, then publishes.
 
 The error-controlled Dormand-Prince 5(4) of `kernels.integrators.dp54_advance`
-(or, under a controller, `kernels.control.controlled_advance`), sampled by
-its dense output on the 1 kHz physics grid (`PHYSICS_DT`), its step size
-carried from one tick to the next. The kernel runs ``nogil`` on the engine
+or the Rosenbrock method Rodas4 of `kernels.implicit.ros_advance`, whichever
+costs less at the time (`integrator_choice`: DP5(4) at the presets, Rodas4
+where the arm is stiff), or, under a built-in controller, DP5(4) in
+`kernels.control.controlled_advance`; sampled by the dense output on the
+1 kHz physics grid (`PHYSICS_DT`), each method's step size carried from one
+tick to the next. The kernel runs ``nogil`` on the engine
 thread's own copies of the state; only the result is written into the
 `LiveState` under the lock, with the recorded rows, so a viewer never waits
 for physics.
@@ -24,8 +27,10 @@ from ..core.schedule import Schedule, constant_table
 from ..core.trajectory import describe_status
 from ..core.user_controller import ControllerError, saturate
 from ..kernels import control as kc
+from ..kernels import implicit as kim
 from ..kernels import integrators as ki
 from ..kernels import layout
+from .integrator_choice import IMPLICIT
 from .pacing import Pacer
 from .state import PHYSICS_DT, RECORD_EVERY, LiveState
 
@@ -33,6 +38,11 @@ LIVE_RTOL = 1e-7  # relative tolerance of the live integrator
 LIVE_ATOL = 1e-9  # absolute tolerance [m, 1/m, m/s, 1/(m s)]
 MAX_STEPS_PER_TICK = 1000  # physics samples per tick at most (1 s of simulated time)
 _NO_BREAKS = np.empty(0)  # a held torque has no breakpoints inside its period
+
+
+def _ros_advance(*args):
+    """`kernels.implicit.ros_advance` with the arguments of `kernels.integrators.dp54_advance`."""
+    return kim.ros_advance(*args, kim.JACOBIAN_REUSE)
 
 
 def tick_step_budget(samples: int) -> int:
@@ -85,14 +95,21 @@ class Stepper:
         h_min = ki.min_step(grid[-1])
         started = time.perf_counter()
         fault = None
+        method, budget = state.integrator.pick(float(grid[0]), float(grid[-1] - grid[0]))
+        probe = budget is not None and budget < tick_step_budget(n)  # the other method, on trial
+        budget = tick_step_budget(n) if budget is None else min(budget, tick_step_budget(n))
+        advance, step_io = (_ros_advance, state.implicit_step) if method == IMPLICIT else (
+            ki.dp54_advance, state.step_size)  # fmt: skip
         if control.python_on:
             assert out_ctrl is not None
-            written, status, fault = self._advance_python(state, grid, h_min, out_y, out_tau, out_ctrl)
+            written, status, fault = self._advance_python(
+                state, grid, h_min, out_y, out_tau, out_ctrl, advance, step_io, budget
+            )
         elif out_ctrl is None:
             table, breaks = self._input_table(state)
-            written, status = ki.dp54_advance(
+            written, status = advance(
                 state.y, grid, breaks, state.pvec, table, LIVE_RTOL, LIVE_ATOL,
-                state.step_size, h_min, tick_step_budget(n), out_y, out_tau, self._stats, self._last,
+                step_io, h_min, budget, out_y, out_tau, self._stats, self._last,
             )  # fmt: skip
         else:  # the controller at every sample, its torque held to the next (as `simulate` runs it)
             written, status = kc.controlled_advance(
@@ -101,6 +118,12 @@ class Stepper:
                 self._stats, self._last, self._held, self._held_view,
             )  # fmt: skip
         elapsed = time.perf_counter() - started
+        if not control.driving or control.python_on:
+            stopped_between = status == layout.STATUS_STEP_BUDGET and self._last[0] > grid[written - 1]
+            reached = float(self._last[0]) if stopped_between else float(grid[written - 1])
+            state.integrator.update(
+                method, int(self._stats[2]), int(self._stats[0]), reached - float(grid[0]), reached
+            )
         self.seconds_per_sample = 0.8 * self.seconds_per_sample + 0.2 * elapsed / max(written - 1, 1)
         first = state.step
         keep = [j for j in range(1, written) if (first + j) % RECORD_EVERY == 0]
@@ -124,7 +147,7 @@ class Stepper:
                 )
             pacer.record(time.monotonic(), state.step * PHYSICS_DT)
             notice = None if fault is None else self._switch_off(state, fault)
-        if status == layout.STATUS_STEP_BUDGET and (written > 1 or state.partial_t is not None):
+        if status == layout.STATUS_STEP_BUDGET and (written > 1 or state.partial_t is not None or probe):
             return TickResult(written - 1, None, notice)  # progress was made; the next call carries on
         if status != layout.STATUS_OK:
             t_fail = (first + written) * PHYSICS_DT
@@ -132,16 +155,18 @@ class Stepper:
         return TickResult(written - 1, None, notice)
 
     def _advance_python(
-        self, state: LiveState, grid: np.ndarray, h_min: float, out_y, out_tau, out_ctrl
-    ) -> tuple[int, int, str | None]:
+        self, state: LiveState, grid: np.ndarray, h_min: float, out_y, out_tau, out_ctrl, advance, step_io,
+        budget: int,
+    ) -> tuple[int, int, str | None]:  # fmt: skip
         """Integrate ``grid`` under the Python controller: (samples written, status, fault or None).
 
         It is called at every ``python_samples``-th physics sample (counted from the reset) with
         the state there and the tip target, checked (`UserController.torque`, `CallBudget`) and
         saturated at `Preset.torque_limits` like the built-in laws; its torque is held up to the
-        next call, each period one `kernels.integrators.dp54_advance` call (the torque jumps at
-        its ends). A fault stops the tick at the sample where it happened (the torque held
-        before it stays the last valid one).
+        next call, each period one call of ``advance`` (`kernels.integrators.dp54_advance` or
+        its Rodas4 twin; the torque jumps at its ends), within a step budget of ``budget``. A
+        fault stops the tick at the sample where it happened (the torque held before it stays the
+        last valid one).
         """
         control = state.control
         user = control.user
@@ -154,7 +179,6 @@ class Stepper:
         out_ctrl[0] = control.row
         tau, row = control.last_tau, control.row
         total = np.zeros(3, dtype=np.int64)
-        budget = tick_step_budget(n)
         j0, status = 0, layout.STATUS_OK
         while True:
             step = first + j0
@@ -170,9 +194,9 @@ class Stepper:
             if j0 == n:  # a tick ending on a control instant calls it there, like `simulate`'s last sample
                 break
             j1 = min(n, j0 + every - step % every)
-            got, status = ki.dp54_advance(
+            got, status = advance(
                 out_y[j0].copy(), grid[j0 : j1 + 1], _NO_BREAKS, state.pvec, constant_table(tau),
-                LIVE_RTOL, LIVE_ATOL, state.step_size, h_min, budget - total[0] - total[1], out_y[j0:],
+                LIVE_RTOL, LIVE_ATOL, step_io, h_min, budget - total[0] - total[1], out_y[j0:],
                 out_tau[j0:], self._stats, self._last,
             )  # fmt: skip
             out_ctrl[j0 : j0 + got] = row
