@@ -61,11 +61,15 @@ class IntegratorChoice:
             return self.current, None
         if changed:
             self.interval = PROBE_SECONDS
+        if not math.isfinite(mine):
+            return other, None
         return other, max(10, math.ceil(mine * seconds / RHS_PER_STEP[other]))
 
     def update(self, method: str, rhs: int, steps: int, advanced: float, t: float) -> None:
         """A tick of ``method`` advanced ``advanced`` [s] to time t [s] with ``rhs`` right-hand sides."""
         self.steps[method] += steps
+        if advanced <= 0.0 and method == self.current:
+            return  # a tick that stopped at once (a fault, a pause) measures nothing
         cost = rhs / advanced if advanced > 0.0 else math.inf
         self.cost[method] = cost
         self.measured_at[method] = t

@@ -20,6 +20,7 @@ from ..core.schedule import Schedule
 from .commands import SetInputSource, SetTarget, Step
 from .diagnostics import DIAGNOSTICS_COMPILING
 from .dispatch import CONTROLLERS_COMPILING
+from .integrator_choice import IMPLICIT
 from .state import PHYSICS_DT
 
 EXPECTED_COMPILES = 40  # functions a cold `warm_up(controllers=False, diagnostics=False)` compiles (measured)
@@ -64,6 +65,8 @@ def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True) -
         say("engine")
         engine = _warm_up_engine()
         say("integrator")
+        engine._apply(Step(2 * PHYSICS_DT))
+        engine._state.integrator.current = IMPLICIT  # Rodas4 too: the engine switches to it when stiff
         engine._apply(Step(2 * PHYSICS_DT))
         engine._apply(SetInputSource("schedule"))
         engine._apply(Step(2 * PHYSICS_DT))
