@@ -40,9 +40,11 @@ MAX_STEPS_PER_TICK = 1000  # physics samples per tick at most (1 s of simulated 
 _NO_BREAKS = np.empty(0)  # a held torque has no breakpoints inside its period
 
 
-def _ros_advance(*args):
+def _ros_advance(y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y, out_tau,
+                 stats, last):  # fmt: skip
     """`kernels.implicit.ros_advance` with the arguments of `kernels.integrators.dp54_advance`."""
-    return kim.ros_advance(*args, kim.JACOBIAN_REUSE)
+    return kim.ros_advance(y0, t_out, breaks, pvec, table, rtol, atol, step_io, h_min, max_steps, out_y,
+                           out_tau, stats, last, kim.JACOBIAN_REUSE)  # fmt: skip
 
 
 def tick_step_budget(samples: int) -> int:
