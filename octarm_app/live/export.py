@@ -39,7 +39,8 @@ def session_info(state: LiveState) -> dict:
     control = state.control
     return {
         "method": "adaptive",
-        "integrator": "Dormand-Prince 5(4), dense output on the physics grid",
+        "integrator": "Dormand-Prince 5(4), or Rodas4 where the arm is stiff; dense output every dt",
+        "implicit_steps": state.integrator.steps["implicit"],  # of the accepted steps, Rodas4's
         "rtol": LIVE_RTOL,
         "atol": LIVE_ATOL,
         "dt": PHYSICS_DT,
