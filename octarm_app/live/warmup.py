@@ -23,7 +23,7 @@ from .dispatch import CONTROLLERS_COMPILING
 from .integrator_choice import IMPLICIT
 from .state import PHYSICS_DT
 
-EXPECTED_COMPILES = 54  # functions a cold `warm_up(controllers=False, diagnostics=False)` compiles (measured)
+EXPECTED_COMPILES = 66  # functions a cold `warm_up(controllers=False, diagnostics=False)` compiles (measured)
 
 if TYPE_CHECKING:
     from .engine import SimEngine
