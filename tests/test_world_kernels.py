@@ -58,6 +58,10 @@ def world_pvec(
     return p
 
 
+def _summary():
+    return np.empty((1, L.CONTACT_SUMMARY_SIZE))
+
+
 def terms(q, qd, pvec):
     M, h, G = np.empty((6, 6)), np.empty(6), np.empty(6)
     potential = arm.arm_terms(q, qd, pvec, M, h, G)
@@ -158,7 +162,7 @@ def test_contact_force_is_normal_elastic_and_the_gradient_of_its_potential():
     floor = ("plane", 0.0, tip[1] + 0.01, 0.0, 1.0)  # the tip sinks 1 cm (+ the radius) into it
     pvec = world_pvec(obstacles=[floor])
     out = np.zeros(6)
-    summary = np.empty((1, 3))
+    summary = _summary()
     touching = world.world_contacts(q, np.zeros(6), pvec, out, summary)
     assert touching >= 1 and summary[0, 2] == touching
     assert summary[0, 0] == pytest.approx(0.0, abs=1e-12) and summary[0, 1] > 0  # straight up, no friction
@@ -180,7 +184,7 @@ def test_a_disc_pushes_along_its_normal_and_friction_opposes_sliding():
     disc = ("disc", tip[0] + 0.05, tip[1], 0.05 - r + 0.004)  # 4 mm into the tip's tube
     J = ref_point_jacobian(q, 2, 1.0)
     qd = np.linalg.lstsq(J, np.array([0.0, 0.2]), rcond=None)[0]  # the tip slides up, along the disc
-    summary = np.empty((1, 3))
+    summary = _summary()
     no_friction = np.zeros(6)
     # points=2: the sections' ends only, so that the tip is the one point in contact
     assert world.world_contacts(q, qd, world_pvec(obstacles=[disc], points=2), no_friction, summary) == 1
@@ -219,7 +223,7 @@ def test_frictionless_undamped_contact_conserves_energy_over_a_bounce():
     assert sol.status == 0, sol.message
     ts = np.linspace(0.0, 0.6, 600)
     touching = [
-        world.world_contacts(sol.sol(t)[:6], sol.sol(t)[6:], pvec, np.zeros(6), np.empty((1, 3))) for t in ts
+        world.world_contacts(sol.sol(t)[:6], sol.sol(t)[6:], pvec, np.zeros(6), _summary()) for t in ts
     ]
     touched = [i for i, n in enumerate(touching) if n > 0]
     assert touched, "the arm never reached the floor"
@@ -239,9 +243,26 @@ def test_contact_damping_and_friction_only_take_energy_away():
     for _ in range(20):
         qd = rng.normal(size=6) * np.array([0.1, 0.1, 0.1, 1.0, 1.0, 1.0])
         elastic = np.zeros(6)
-        world.world_contacts(q, qd, world_pvec(obstacles=[floor]), elastic, np.empty((1, 3)))
+        world.world_contacts(q, qd, world_pvec(obstacles=[floor]), elastic, _summary())
         full = np.zeros(6)
         world.world_contacts(
-            q, qd, world_pvec(obstacles=[floor], damping=0.5, friction=0.6), full, np.empty((1, 3))
+            q, qd, world_pvec(obstacles=[floor], damping=0.5, friction=0.6), full, _summary()
         )
         assert qd @ (full - elastic) <= 1e-12
+
+
+@pytest.mark.parametrize("cap", [1e6, 0.5])
+def test_a_pull_is_a_capped_spring_from_a_material_point_to_its_anchor(cap):
+    pvec = world_pvec()
+    section, u, anchor, k = 1, 0.6, np.array([0.7, 0.4]), 30.0
+    pvec[L.P_PULL : L.P_PULL + 7] = [1.0, section, u, *anchor, k, cap]
+    out = np.zeros(6)
+    world.world_force(Q, QD, pvec, out)
+    force = k * (anchor - ref.positions(Q, section, [u])[0])
+    if np.linalg.norm(force) > cap:
+        force *= cap / np.linalg.norm(force)
+    np.testing.assert_allclose(out, ref_point_jacobian(Q, section, u).T @ force, rtol=1e-12, atol=1e-13)
+    pvec[L.P_PULL] = 0.0  # released
+    released = np.zeros(6)
+    world.world_force(Q, QD, pvec, released)
+    assert np.all(released == 0.0)

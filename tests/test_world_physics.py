@@ -17,6 +17,7 @@ from octarm_app.core.checks import check_trajectory
 from octarm_app.core.model import forward_dynamics
 from octarm_app.core.world import ContactModel, Plane, PointForce
 from octarm_app.kernels import world
+from octarm_app.kernels.layout import CONTACT_SUMMARY_SIZE
 
 SPRINGS = (200.0, 200.0, 200.0, 2.0, 2.0, 2.0)
 DAMPING = (20.0, 20.0, 20.0, 0.2, 0.2, 0.2)
@@ -96,7 +97,9 @@ def test_an_arm_let_down_onto_a_floor_comes_to_rest_on_it():
     q0 = np.array([0.3, 0.3, 0.3, 0.0, 0.0, 0.0])
     traj = simulate(params, q0, t_end=6.0, dt=0.002, method="adaptive", rtol=1e-8, atol=1e-10)
     q_end, qd_end = traj.q[-1], traj.qd[-1]
-    touching = world.world_contacts(q_end, qd_end, params.to_vector(), np.zeros(6), np.empty((1, 3)))
+    touching = world.world_contacts(
+        q_end, qd_end, params.to_vector(), np.zeros(6), np.empty((1, CONTACT_SUMMARY_SIZE))
+    )
     assert touching > 0, "the arm does not rest on the floor"
     assert np.max(np.abs(qd_end)) < 1e-4
     assert np.max(np.abs(forward_dynamics(q_end, qd_end, np.zeros(6), params))) < 1e-2  # static

@@ -47,10 +47,20 @@ P_CONTACT_DAMPING = P_CONTACT_STIFFNESS + 1  # Hunt-Crossley damping c [s/m]: f_
 P_FRICTION = P_CONTACT_STIFFNESS + 2  # Coulomb coefficient mu
 P_SLIP_VELOCITY = P_CONTACT_STIFFNESS + 3  # friction regularization v_s [m/s]: mu f_n tanh(v_t / v_s)
 P_CONTACT_POINTS = P_CONTACT_STIFFNESS + 4  # contact sample points per section (a whole number >= 2)
-P_SIZE = P_CONTACT_STIFFNESS + 5
+# A pull (the live app's grab): a spring from the material point (section, u) to an anchor.
+P_PULL = P_CONTACT_STIFFNESS + 5  # 1.0 while a pull acts, else 0.0
+P_PULL_SECTION = P_PULL + 1  # section, 0-based, as a float
+P_PULL_U = P_PULL + 2  # u in [0, 1]
+P_PULL_ANCHOR = P_PULL + 3  # 2 entries: the anchor (x, z) [m]
+P_PULL_STIFFNESS = P_PULL + 5  # the spring [N/m]
+P_PULL_MAX_FORCE = P_PULL + 6  # |F| is capped at this [N]
+P_SIZE = P_PULL + 7
 # An obstacle row: its kind, then 4 numbers.
 OBSTACLE_PLANE = 1.0  # a half-plane: point (x, z) [m], unit normal (n_x, n_z) towards the free side
 OBSTACLE_DISC = 2.0  # a disc: centre (x, z) [m], radius [m], 0
+# Per obstacle, what `kernels.world.world_contacts` reports of its contact with the arm.
+CONTACT_SUMMARY = ("force_x", "force_z", "points", "normal_sum", "normal_x", "normal_z")
+CONTACT_SUMMARY_SIZE = len(CONTACT_SUMMARY)  # normal_sum: sum of f_n [N]; normal_x, _z: sum of f_n x, f_n z
 
 # Integrator status codes (returned by the integrator kernels).
 STATUS_OK = 0

@@ -6,6 +6,8 @@ module adds the generalized forces of
 
 - point forces: F [N] (world x, z) at the material point (section i, u), as
   J(i, u)^T F, with J the point's position Jacobian (`point_jacobian`);
+- a pull (the live app's grab): a spring k (anchor - p) from a material point to an
+  anchor, its force capped (`pull_force`);
 - contact: the tube (backbone plus the radius r) against half-planes and discs,
   tested at `P_CONTACT_POINTS` material points per section (u = j / (n - 1)).
   A point whose tube surface is a depth delta inside an obstacle feels the
@@ -25,6 +27,7 @@ import numpy as np
 from ._jit import kernel
 from .geometry import _local_point, arc_functions_cs
 from .layout import (
+    CONTACT_SUMMARY_SIZE,
     LOAD_SIZE,
     N_DOF,
     OBSTACLE_DISC,
@@ -38,6 +41,12 @@ from .layout import (
     P_N_LOADS,
     P_N_OBSTACLES,
     P_OBSTACLES,
+    P_PULL,
+    P_PULL_ANCHOR,
+    P_PULL_MAX_FORCE,
+    P_PULL_SECTION,
+    P_PULL_STIFFNESS,
+    P_PULL_U,
     P_RADIUS,
     P_SLIP_VELOCITY,
 )
@@ -161,14 +170,14 @@ def _section_may_touch(pvec, n_obstacles, px, pz, cf, sf, d, k):
 
 @kernel
 def world_contacts(q, qd, pvec, out, summary):
-    """Add the contact forces J^T F to ``out`` (6); fill ``summary`` (n_obstacles, 3) with each
-    obstacle's total force on the arm (F_x, F_z [N]) and its number of points in contact.
-    Returns the number of points in contact."""
+    """Add the contact forces J^T F to ``out`` (6); fill ``summary`` (rows for the first obstacles,
+    `layout.CONTACT_SUMMARY` columns) with each obstacle's total force on the arm (F_x, F_z [N]),
+    its number of points in contact and sum f_n, sum f_n x, sum f_n z (the force-weighted centre of
+    its contact is their ratio). Returns the number of points in contact."""
     n_obstacles = int(pvec[P_N_OBSTACLES])
     for o in range(summary.shape[0]):
-        summary[o, 0] = 0.0
-        summary[o, 1] = 0.0
-        summary[o, 2] = 0.0
+        for c in range(summary.shape[1]):
+            summary[o, c] = 0.0
     if n_obstacles == 0:
         return 0
     n = contact_points(pvec)
@@ -208,6 +217,9 @@ def world_contacts(q, qd, pvec, out, summary):
                         summary[o, 0] += fx
                         summary[o, 1] += fz
                         summary[o, 2] += 1.0
+                        summary[o, 3] += fn
+                        summary[o, 4] += fn * x
+                        summary[o, 5] += fn * z
         _, _, S, C, _, _, _, _ = arc_functions_cs(k * d, math.cos(k * d), math.sin(k * d))
         px += d * (cf * S - sf * C)
         pz += d * (sf * S + cf * C)
@@ -226,8 +238,29 @@ def world_force(q, qd, pvec, out):
             point_jacobian(q, int(pvec[row]), pvec[row + 1], J)
             _add_force(J, pvec[row + 2], pvec[row + 3], out)
     if pvec[P_N_OBSTACLES] > 0.0:
-        summary = np.empty((0, 3))
+        summary = np.empty((0, CONTACT_SUMMARY_SIZE))
         world_contacts(q, qd, pvec, out, summary)
+    if pvec[P_PULL] != 0.0:
+        J = np.empty((2, N_DOF))
+        fx, fz = pull_force(q, pvec, J)
+        _add_force(J, fx, fz, out)
+
+
+@kernel
+def pull_force(q, pvec, J):
+    """The pull's force (F_x, F_z) [N] on its point, k (anchor - p) capped at the largest force;
+    fills J (2, 6) with the point's Jacobian. The pull is an input, like the torques: its work is
+    not in `world_potential`."""
+    x, z = point_jacobian(q, int(pvec[P_PULL_SECTION]), pvec[P_PULL_U], J)
+    k = pvec[P_PULL_STIFFNESS]
+    fx = k * (pvec[P_PULL_ANCHOR] - x)
+    fz = k * (pvec[P_PULL_ANCHOR + 1] - z)
+    size = math.sqrt(fx * fx + fz * fz)
+    cap = pvec[P_PULL_MAX_FORCE]
+    if size > cap:
+        fx *= cap / size
+        fz *= cap / size
+    return fx, fz
 
 
 @kernel
@@ -306,7 +339,7 @@ def contact_dissipation(qs, qds, pvec, out):
     elastic[P_FRICTION] = 0.0
     full = np.empty(N_DOF)
     spring = np.empty(N_DOF)
-    summary = np.empty((0, 3))
+    summary = np.empty((0, CONTACT_SUMMARY_SIZE))
     for n in range(qs.shape[0]):
         for c in range(N_DOF):
             full[c] = 0.0
