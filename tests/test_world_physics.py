@@ -114,3 +114,23 @@ def test_an_arm_let_down_onto_a_floor_comes_to_rest_on_it():
         for dt in (2e-3, 5e-4)
     ]
     assert errors[1] < errors[0] / 8 and errors[1] < 2e-3, errors
+
+
+def test_the_payload_lift_feedforward_holds_the_straight_pose():
+    """world_payload_lift's curvature inputs are the arm's gravity load plus the payload's, by hand:
+    m_p g dz_tip/dk_i = m_p g (d_i^2 / 2 + d_i (d_(i+1) + ... + d_3)) at the straight pose; with
+    them on, the arm rises to straight and stays there."""
+    from octarm_app import load_preset, simulate_preset
+    from octarm_app.core.model import generalized_forces
+
+    preset = load_preset("world_payload_lift")
+    params = preset.params
+    q_rest = np.array(params.rest_pose)
+    d = q_rest[:3]
+    lever = np.array([d[i] ** 2 / 2 + d[i] * d[i + 1 :].sum() for i in range(3)])
+    bare = generalized_forces(q_rest, np.zeros(6), params.replace(payload=0.0))
+    by_hand = bare[3:] + params.payload * 9.81 * lever
+    np.testing.assert_allclose(generalized_forces(q_rest, np.zeros(6), params)[3:], by_hand, rtol=1e-12)
+    np.testing.assert_allclose(preset.schedule(5.0)[3:], by_hand, rtol=1e-6)  # the file's 6 digits
+    traj = simulate_preset(preset, t_end=8.5)
+    np.testing.assert_allclose(traj.q[-1], q_rest, atol=1e-4)
