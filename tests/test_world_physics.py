@@ -134,3 +134,17 @@ def test_the_payload_lift_feedforward_holds_the_straight_pose():
     np.testing.assert_allclose(preset.schedule(5.0)[3:], by_hand, rtol=1e-6)  # the file's 6 digits
     traj = simulate_preset(preset, t_end=8.5)
     np.testing.assert_allclose(traj.q[-1], q_rest, atol=1e-4)
+
+
+def test_the_implicit_method_converges_in_contact():
+    """Rodas4 on the floor preset (contact, friction, damping) against scipy's DOP853 at rtol 1e-12:
+    its error falls with its tolerance."""
+    from octarm_app import load_preset, simulate_preset
+
+    preset = load_preset("world_floor_rest")
+    ref = simulate_preset(preset, t_end=2.0, method="scipy", rtol=1e-12, atol=1e-14)
+    errors = []
+    for rtol in (1e-5, 1e-8):
+        traj = simulate_preset(preset, t_end=2.0, method="implicit", rtol=rtol, atol=rtol * 1e-2)
+        errors.append(float(np.abs(traj.q - ref.q).max()))
+    assert errors[1] < errors[0] / 30 and errors[1] < 1e-6, errors
