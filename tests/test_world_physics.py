@@ -148,3 +148,29 @@ def test_the_implicit_method_converges_in_contact():
         traj = simulate_preset(preset, t_end=2.0, method="implicit", rtol=rtol, atol=rtol * 1e-2)
         errors.append(float(np.abs(traj.q - ref.q).max()))
     assert errors[1] < errors[0] / 30 and errors[1] < 1e-6, errors
+
+
+def test_the_csv_records_each_load_and_each_obstacles_contact(tmp_path):
+    """A world run's CSV appends load{r}_fx/_fz and contact{o}_fx/_fz/_points, with units in the sidecar."""
+    import dataclasses
+    import json
+
+    from octarm_app import load_preset, simulate_preset, write_trajectory
+
+    preset = load_preset("world_floor_rest")
+    params = preset.params.replace(loads=(PointForce(at=(2, 0.5), force=(0.25, -0.5)),))
+    traj = simulate_preset(dataclasses.replace(preset, params=params), t_end=3.0)
+    out = tmp_path / "floor.csv"
+    write_trajectory(traj, out)
+    header = out.read_text().splitlines()[0].split(",")
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    world_names = ["load1_fx", "load1_fz", "contact1_fx", "contact1_fz", "contact1_points"]
+    assert header[-5:] == world_names
+    units = {c["name"]: c["unit"] for c in json.loads(out.with_suffix(".json").read_text())["columns"]}
+    assert [units[n] for n in world_names] == ["N", "N", "N", "N", "1"]
+    np.testing.assert_array_equal(table[:, -5:-3], np.tile([0.25, -0.5], (len(table), 1)))
+    points, fz = table[:, -1], table[:, -2]
+    assert np.all((points == 0) == (fz == 0)) and points.max() > 0
+    weight = (params.mass + params.payload) * 9.81
+    resting = table[len(table) // 2 :]
+    assert np.all(resting[:, -2] > 0) and np.all(resting[:, -2] < weight)  # the floor carries part of it

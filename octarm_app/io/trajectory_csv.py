@@ -38,6 +38,7 @@ import numpy as np
 from .._version import __version__
 from ..core.params import ArmParams
 from ..kernels.layout import CONTROL_COLUMNS, CONTROL_UNITS, SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
+from ..kernels.world import world_outputs
 from .atomic_files import TempFile, renamed_into_place
 from .atomic_files import atomic_write_bytes as atomic_write_bytes  # where the command line has it
 
@@ -58,6 +59,26 @@ _READ_BLOCK = 1 << 20  # [bytes] read at a time when verifying
 _ROW_FORMATS = {len(c): ",".join(["%.17g"] * len(c)) + "\n" for c in (COLUMNS, CONTROLLED_COLUMNS)}
 
 
+def world_columns(params) -> tuple[tuple[str, str], ...]:
+    """(name, unit) of the columns a run in ``params``' world appends (`kernels.world.world_outputs`):
+    ``load{r}_fx``, ``load{r}_fz`` [N] per point force, then ``contact{o}_fx``, ``contact{o}_fz`` [N]
+    (the obstacle's force on the arm) and ``contact{o}_points`` (points in contact) per obstacle."""
+    loads = [(f"load{r}_{axis}", "N") for r in range(1, len(params.loads) + 1) for axis in ("fx", "fz")]
+    contacts = [
+        (f"contact{o}_{what}", unit)
+        for o in range(1, len(params.obstacles) + 1)
+        for what, unit in (("fx", "N"), ("fz", "N"), ("points", "1"))
+    ]
+    return tuple(loads + contacts)
+
+
+def unit_of(column: str) -> str:
+    """The unit of a CSV column: the recorded sample's, the controller's or the world's."""
+    if column in UNITS:
+        return UNITS[column]
+    return "1" if column.endswith("_points") else "N"
+
+
 # --------------------------------------------------------------------------- writing
 
 
@@ -75,12 +96,12 @@ def csv_header(columns: tuple[str, ...] = COLUMNS) -> bytes:
 
 
 def format_rows(table: np.ndarray) -> bytes:
-    """The data rows of a (n, len(COLUMNS)) or (n, len(CONTROLLED_COLUMNS)) table, as the CSV holds them."""
+    """The data rows of a (n, len(COLUMNS)) table, or wider (`CONTROLLED_COLUMNS`, `world_columns`), as the
+    CSV holds them."""
     table = np.asarray(table)
-    if table.ndim != 2 or table.shape[1] not in _ROW_FORMATS:
-        widths = " or ".join(f"(n, {w})" for w in _ROW_FORMATS)
-        raise ValueError(f"table must have shape {widths}, got {table.shape}")
-    row_format = _ROW_FORMATS[table.shape[1]]
+    if table.ndim != 2 or table.shape[1] < len(COLUMNS):
+        raise ValueError(f"table must have shape (n, >= {len(COLUMNS)}), got {table.shape}")
+    row_format = _ROW_FORMATS.get(table.shape[1]) or ",".join(["%.17g"] * table.shape[1]) + "\n"
     if table.dtype.kind not in "fiub":
         raise ValueError(f"table must hold real numbers, got dtype {table.dtype}")
     # `tolist` of float64 gives Python floats, which "%.17g" formats exactly as
@@ -146,20 +167,35 @@ def _arrays(traj: Trajectory) -> tuple[np.ndarray, ...]:
 
 
 def trajectory_columns(traj: Trajectory) -> tuple[str, ...]:
-    """The CSV columns of a trajectory: `CONTROLLED_COLUMNS` for a closed-loop run, else `COLUMNS`."""
-    return COLUMNS if traj.control is None else CONTROLLED_COLUMNS
+    """The CSV columns of a trajectory: `CONTROLLED_COLUMNS` for a closed-loop run, else `COLUMNS`;
+    then the `world_columns` of its loads and obstacles."""
+    base = COLUMNS if traj.control is None else CONTROLLED_COLUMNS
+    return base + tuple(name for name, _ in world_columns(traj.params))
+
+
+def _world_block(traj: Trajectory, a: int, b: int) -> np.ndarray | None:
+    width = len(world_columns(traj.params))
+    if width == 0:
+        return None
+    out = np.empty((b - a, width))
+    q, qd = np.ascontiguousarray(traj.q[a:b]), np.ascontiguousarray(traj.qd[a:b])
+    world_outputs(q, qd, traj.params.to_vector(), out)
+    return out
 
 
 def trajectory_table(traj: Trajectory) -> np.ndarray:
     """The CSV's numbers as an (n, len(trajectory_columns(traj))) array."""
-    return np.column_stack(_arrays(traj))
+    world = _world_block(traj, 0, len(traj))
+    return np.column_stack(_arrays(traj) + (() if world is None else (world,)))
 
 
 def trajectory_chunks(traj: Trajectory, rows: int = CHUNK_ROWS) -> Iterator[np.ndarray]:
     """The rows of `trajectory_table`, ``rows`` at a time (without building the whole table)."""
     columns = _arrays(traj)
     for a in range(0, len(traj), rows):
-        yield np.column_stack([c[a : a + rows] for c in columns]).astype(np.float64, copy=False)
+        world = _world_block(traj, a, min(a + rows, len(traj)))
+        block = [c[a : a + rows] for c in columns] + ([] if world is None else [world])
+        yield np.column_stack(block).astype(np.float64, copy=False)
 
 
 def csv_bytes(traj: Trajectory) -> bytes:
@@ -203,7 +239,7 @@ def run_metadata(
         "schedule": info.get("schedule"),
         "samples": int(csv_rows),
         "controller": info.get("controller"),
-        "columns": [{"name": c, "unit": UNITS[c]} for c in columns],
+        "columns": [{"name": c, "unit": unit_of(c)} for c in columns],
         "csv": {"file": str(csv_name), "rows": int(csv_rows), "sha256": str(csv_sha256)},
     }
 

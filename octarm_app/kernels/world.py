@@ -350,3 +350,25 @@ def contact_dissipation(qs, qds, pvec, out):
         for c in range(N_DOF):
             power += qds[n, c] * (full[c] - spring[c])
         out[n] = power
+
+
+@kernel
+def world_outputs(qs, qds, pvec, out):
+    """Per sample (qs, qds: (n, 6)): each point force (F_x, F_z [N]), then each obstacle's contact
+    force on the arm (F_x, F_z [N]) and its points in contact; out (n, 2 n_loads + 3 n_obstacles)."""
+    n_loads = int(pvec[P_N_LOADS])
+    n_obstacles = int(pvec[P_N_OBSTACLES])
+    summary = np.empty((n_obstacles, CONTACT_SUMMARY_SIZE))
+    scratch = np.empty(N_DOF)
+    for n in range(qs.shape[0]):
+        for r in range(n_loads):
+            out[n, 2 * r] = pvec[P_LOADS + r * LOAD_SIZE + 2]
+            out[n, 2 * r + 1] = pvec[P_LOADS + r * LOAD_SIZE + 3]
+        if n_obstacles == 0:
+            continue
+        world_contacts(qs[n], qds[n], pvec, scratch, summary)
+        for o in range(n_obstacles):
+            col = 2 * n_loads + 3 * o
+            out[n, col] = summary[o, 0]
+            out[n, col + 1] = summary[o, 1]
+            out[n, col + 2] = summary[o, 2]
