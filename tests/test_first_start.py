@@ -16,7 +16,9 @@ CHILD = """
 import json
 from octarm_app.live import warmup
 seen = []
-warmup.warm_up(progress=lambda f, w: seen.append((f, w)), controllers=False, diagnostics=False)
+warmup.warm_up(
+    progress=lambda f, w: seen.append((f, w)), controllers=False, diagnostics=False, implicit=False
+)
 print(json.dumps(seen))
 """
 

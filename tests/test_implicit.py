@@ -218,3 +218,18 @@ def test_lu_solves_a_pivoting_system():
     np.testing.assert_allclose(b, x, rtol=1e-10)
     singular = np.zeros((12, 12))
     assert not kim.lu_factor(singular, piv)
+
+
+def test_the_engine_probes_rodas4_when_dp54_is_costly_but_not_while_it_compiles():
+    from octarm_app.live import integrator_choice as ic
+
+    choice = ic.IntegratorChoice()
+    choice.update(ic.ADAPTIVE, rhs=600_000, steps=100_000, advanced=0.01, t=0.01)  # a stiff tick
+    assert choice.pick(0.01, 0.01)[0] == ic.IMPLICIT  # never measured: probe it
+    ic.IMPLICIT_COMPILING.set()
+    try:
+        assert choice.pick(0.01, 0.01) == (ic.ADAPTIVE, None)
+    finally:
+        ic.IMPLICIT_COMPILING.clear()
+    choice.update(ic.IMPLICIT, rhs=2_000, steps=100, advanced=0.01, t=0.02)  # the probe wins
+    assert choice.current == ic.IMPLICIT

@@ -132,7 +132,9 @@ def warm_up_in_background(panel: StartupPanel, stop: threading.Event, controller
             printed = True
 
     done = in_background(
-        lambda: eng.warm_up(progress=panel.progress, controllers=controllers, diagnostics=False),
+        lambda: eng.warm_up(
+            progress=panel.progress, controllers=controllers, diagnostics=False, implicit=False
+        ),
         stop,
         tick,
         "octarm-warm-up",
@@ -141,8 +143,8 @@ def warm_up_in_background(panel: StartupPanel, stop: threading.Event, controller
 
 
 def compile_the_rest(controllers: bool, on_ready=None) -> threading.Thread:
-    """After the arm is live: the controllers (unless compiled already), then the readouts' checks;
-    ``on_ready(what, seconds)`` as each is ready, seconds counted from this call."""
+    """After the arm is live: the controllers (unless compiled already), then the stiff-safe integrator
+    and the readouts' checks; ``on_ready(what, seconds)`` as each is ready, seconds counted from this call."""
     if controllers:
         eng.CONTROLLERS_COMPILING.set()  # at once: a law chosen before the thread runs is refused too
 
@@ -152,6 +154,9 @@ def compile_the_rest(controllers: bool, on_ready=None) -> threading.Thread:
             eng.warm_up_controllers()
             if on_ready is not None:
                 on_ready("controllers", time.monotonic() - started)
+        eng.warm_up_implicit()
+        if on_ready is not None:
+            on_ready("stiff-safe integrator", time.monotonic() - started)
         eng.warm_up_diagnostics()
         if on_ready is not None:
             on_ready("readouts", time.monotonic() - started)

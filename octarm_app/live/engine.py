@@ -78,7 +78,7 @@ from .recorder import Recorder
 from .snapshot import Snapshot, snapshot_of
 from .state import MAX_EVENTS, PHYSICS_DT, RECORD_EVERY, LiveState, input_source_for
 from .stepper import LIVE_ATOL, LIVE_RTOL, MAX_STEPS_PER_TICK, Stepper
-from .warmup import warm_up, warm_up_controllers, warm_up_diagnostics
+from .warmup import warm_up, warm_up_controllers, warm_up_diagnostics, warm_up_implicit
 
 __all__ = [
     "CONTROLLERS_COMPILING",
@@ -99,6 +99,7 @@ __all__ = [
     "warm_up",
     "warm_up_controllers",
     "warm_up_diagnostics",
+    "warm_up_implicit",
 ]
 __all__ += [  # the command classes (`commands.__all__`), re-exported
     "Command",

@@ -22,6 +22,7 @@ when the other method is cheaper by `SWITCH_MARGIN`.
 from __future__ import annotations
 
 import math
+import threading
 
 ADAPTIVE = "adaptive"
 IMPLICIT = "implicit"
@@ -30,6 +31,9 @@ PROBE_SECONDS = 0.5  # [s] simulated between probes of the method not in use, to
 MAX_PROBE_SECONDS = 8.0
 CHANGED = 3.0
 SWITCH_MARGIN = 0.8
+# Set while `warmup.warm_up_implicit` compiles Rodas4 (a first start, after the arm is live): until it
+# is clear every tick runs DP5(4), rather than stall the engine on the compiler.
+IMPLICIT_COMPILING = threading.Event()
 
 
 class IntegratorChoice:
@@ -51,9 +55,13 @@ class IntegratorChoice:
 
     def pick(self, t: float, seconds: float) -> tuple[str, int | None]:
         """(method, step budget or None for the tick's own) for a tick of ``seconds`` from time t [s]."""
+        if self.fixed is not None:
+            return self.current, None
+        if IMPLICIT_COMPILING.is_set():
+            return ADAPTIVE, None
         other = self.other(self.current)
         mine = self.cost[self.current]
-        if math.isnan(mine) or self.fixed is not None:
+        if math.isnan(mine):
             return self.current, None
         stale = t - self.measured_at[other] >= self.interval
         changed = not math.isnan(self.cost_at_probe) and mine > CHANGED * self.cost_at_probe

@@ -20,10 +20,12 @@ from ..core.schedule import Schedule
 from .commands import SetInputSource, SetTarget, Step
 from .diagnostics import DIAGNOSTICS_COMPILING
 from .dispatch import CONTROLLERS_COMPILING
-from .integrator_choice import IMPLICIT
+from .integrator_choice import IMPLICIT, IMPLICIT_COMPILING
 from .state import PHYSICS_DT
 
-EXPECTED_COMPILES = 66  # functions a cold `warm_up(controllers=False, diagnostics=False)` compiles (measured)
+EXPECTED_COMPILES = (
+    66  # functions a cold `warm_up(controllers=False, diagnostics=False, implicit=False)` compiles
+)
 
 if TYPE_CHECKING:
     from .engine import SimEngine
@@ -44,7 +46,7 @@ def _warm_up_engine() -> SimEngine:
     return engine
 
 
-def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True) -> None:
+def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True, implicit: bool = True) -> None:
     """Compile (or load from Numba's cache) what the engine and the app call.
 
     Runs one short tick of a real engine (schedule and slider inputs, a
@@ -54,11 +56,16 @@ def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True) -
     ``controllers=False`` the closed loop is left to `warm_up_controllers`, and
     with ``diagnostics=False`` the readouts' checks to `warm_up_diagnostics`
     (the app runs both once the arm is live; until then `DIAGNOSTICS_COMPILING`
-    is set, and engines show no diagnostics rather than compile them).
+    is set, and engines show no diagnostics rather than compile them); with
+    ``implicit=False`` the Rodas4 integrator to `warm_up_implicit` (until then
+    `IMPLICIT_COMPILING` is set and the engine runs DP5(4) only).
     """
     if not diagnostics:
         DIAGNOSTICS_COMPILING.set()
-    with CompileProgress(progress, EXPECTED_COMPILES if not (controllers or diagnostics) else None) as say:
+    if not implicit:
+        IMPLICIT_COMPILING.set()
+    first_start = not (controllers or diagnostics or implicit)
+    with CompileProgress(progress, EXPECTED_COMPILES if first_start else None) as say:
         say("drawing")
         backbone(np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]), 8)
         section_samples(np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]), 4)
@@ -66,8 +73,8 @@ def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True) -
         engine = _warm_up_engine()
         say("integrator")
         engine._apply(Step(2 * PHYSICS_DT))
-        engine._state.integrator.current = IMPLICIT  # Rodas4 too: the engine switches to it when stiff
-        engine._apply(Step(2 * PHYSICS_DT))
+        if implicit:
+            _run_implicit(engine)
         engine._apply(SetInputSource("schedule"))
         engine._apply(Step(2 * PHYSICS_DT))
         if controllers:
@@ -76,6 +83,21 @@ def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True) -
         if diagnostics:
             say("diagnostics")
             _diagnostics_of(engine)
+
+
+def _run_implicit(engine: SimEngine) -> None:
+    engine._state.integrator.current = IMPLICIT  # Rodas4: the engine switches to it when stiff
+    engine._apply(Step(2 * PHYSICS_DT))
+
+
+def warm_up_implicit() -> None:
+    """Compile (or load) the Rodas4 integrator; `IMPLICIT_COMPILING` is set meanwhile (engines run
+    DP5(4) until it is clear)."""
+    IMPLICIT_COMPILING.set()
+    try:
+        _run_implicit(_warm_up_engine())
+    finally:
+        IMPLICIT_COMPILING.clear()
 
 
 def _diagnostics_of(engine: SimEngine) -> None:
