@@ -320,6 +320,29 @@ def table(rows: list[dict]) -> str:
                       f"{rows[0]['n']} elements: tip position error / L = {L:g} m")  # fmt: skip
 
 
+def arc_tip(theta: float) -> np.ndarray:
+    """The tip of the exact (inextensible) arc of length L bent by theta: what a tip couple gives."""
+    return L * np.array([np.sin(theta) / theta, (1.0 - np.cos(theta)) / theta])
+
+
+def moment_table(rows: list[dict]) -> str:
+    """The tip-moment case against the exact arc: which side's error the table's error is."""
+    body = []
+    for r in rows:
+        if r["case"].name == "tip moment":
+            arc = arc_tip(r["load"])
+            stretch = moment_closed_form(r["load"] * EI / L)[0] / D0 - 1.0
+            body.append([
+                f"{r['load']:g}", f"{np.linalg.norm(r['ours'] - arc) / L:.2e}",
+                f"{np.linalg.norm(r['rod'].tip - arc) / L:.2e}", f"{stretch:.2e}",
+            ])  # fmt: skip
+    return text_table(
+        ["M L/EI", "ours vs arc / L", "rod vs arc / L", "ours: stretch d_i/d0 - 1"],
+        body,
+        "Tip moment against the exact arc (the rod does not stretch under a pure couple)",
+    )
+
+
 def resolution_table(cases, n: int) -> str:
     """The rod's own discretisation error: n against 2n elements at each case's middle load."""
     body = []
@@ -373,7 +396,7 @@ def main() -> int:
     solve_ours(world_of(CASES[0], 1.0))
     solve_rod(world_of(CASES[0], 1.0), args.elements, max_periods=0.5)
     rows = run(CASES, args.full, args.elements)
-    tables = [table(rows)]
+    tables = [table(rows), moment_table(rows)]
     if args.full:
         tables.append(resolution_table(CASES, args.elements))
     found = versions("numpy", "scipy", "numba")
