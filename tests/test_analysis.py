@@ -373,3 +373,21 @@ def test_excite_button_puts_the_live_arm_in_the_chosen_shape(running_app):
             lambda: (q := shown(client)) is not None and np.max(np.abs(q - expected)) <= 5e-5, timeout=10
         )
         assert reached, f"the readouts show q = {shown(client)}, expected {expected}"
+
+
+def test_a_nearly_inextensible_arm_has_an_equilibrium():
+    """Stiff length springs (2.4e6 N/m): the residual's floor is the rounding of K q, not of 1 N."""
+    from octarm_app.core.model import generalized_forces
+
+    params = ArmParams(
+        gravity=(0.0, -9.81),
+        stiffness=(2.36e6, 2.36e6, 2.36e6, 0.0119, 0.0119, 0.0119),
+        mass=0.636,
+        mass_distribution="per_section",
+        section_masses=(0.212, 0.212, 0.212),
+        radius=0.015,
+    )
+    eq = equilibrium(params, np.zeros(6))
+    forces = generalized_forces(eq.q, np.zeros(6), params)
+    assert np.max(np.abs(forces)) < 1e-9 * 2.36e6 * 0.3
+    assert eq.q[3] < -1.0  # it really sags (the curvature springs are soft)

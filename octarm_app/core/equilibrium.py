@@ -21,7 +21,8 @@ from .params import ArmParams
 __all__ = ["Equilibrium", "NoEquilibriumError", "equilibrium", "stability_of"]
 
 RESIDUAL_RTOL = 1e-12
-"""Largest residual of an equilibrium, relative to max(1, the largest force in the balance [N, N m^2])."""
+"""Largest residual of an equilibrium, relative to max(1, the largest term in the balance: K q, K q0, G, tau
+[N, N m^2])."""
 MARGINAL_RTOL = 1e-12  # |eigenvalue of K_s| below this times the largest: marginal, neither sign
 
 
@@ -77,7 +78,10 @@ def _static(q: np.ndarray, tau: np.ndarray, params: ArmParams) -> tuple[np.ndarr
     jac = term_jacobians(q, np.zeros(6), params)
     stiffness = np.asarray(params.stiffness)
     spring = stiffness * (q - np.asarray(params.rest_pose))
-    scale = max(1.0, float(np.max(np.abs(np.concatenate([spring, jac.gravity, tau])))))
+    # K q and K q0 are terms of the balance too: a stiff spring's rounding, eps K |q|, must pass.
+    held = stiffness * np.maximum(np.abs(q), np.abs(params.rest_pose))
+    terms = np.concatenate([spring, held, jac.gravity, tau])
+    scale = max(1.0, float(np.max(np.abs(terms))))
     return spring + jac.gravity - tau, static_stiffness_of(jac, params), scale
 
 
