@@ -23,9 +23,8 @@ from .dispatch import CONTROLLERS_COMPILING
 from .integrator_choice import IMPLICIT, IMPLICIT_COMPILING
 from .state import PHYSICS_DT
 
-EXPECTED_COMPILES = (
-    66  # functions a cold `warm_up(controllers=False, diagnostics=False, implicit=False)` compiles
-)
+# Functions a cold `warm_up(controllers=False, diagnostics=False, implicit=False)` compiles (measured).
+EXPECTED_COMPILES = 53
 
 if TYPE_CHECKING:
     from .engine import SimEngine
