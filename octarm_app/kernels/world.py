@@ -169,6 +169,37 @@ def _section_may_touch(pvec, n_obstacles, px, pz, cf, sf, d, k):
 
 
 @kernel
+def _contact_samples(q, pvec, n_obstacles, out):
+    """Fill rows (section, u, x, z) of ``out`` with the contact sample points of the sections that
+    may touch an obstacle (`_section_may_touch`); returns how many."""
+    n = contact_points(pvec)
+    m = 0
+    px = 0.0
+    pz = 0.0
+    phi = 0.0
+    for i in range(3):
+        d = q[i]
+        k = q[3 + i]
+        cf = math.cos(phi)
+        sf = math.sin(phi)
+        if _section_may_touch(pvec, n_obstacles, px, pz, cf, sf, d, k):
+            for j in range(1, n):
+                u = j / (n - 1)
+                a = u * k * d
+                _, _, S, C, _, _, _, _ = arc_functions_cs(a, math.cos(a), math.sin(a))
+                out[m, 0] = i
+                out[m, 1] = u
+                out[m, 2] = px + d * u * (cf * S - sf * C)
+                out[m, 3] = pz + d * u * (sf * S + cf * C)
+                m += 1
+        _, _, S, C, _, _, _, _ = arc_functions_cs(k * d, math.cos(k * d), math.sin(k * d))
+        px += d * (cf * S - sf * C)
+        pz += d * (sf * S + cf * C)
+        phi += k * d
+    return m
+
+
+@kernel
 def world_contacts(q, qd, pvec, out, summary):
     """Add the contact forces J^T F to ``out`` (6); fill ``summary`` (rows for the first obstacles,
     `layout.CONTACT_SUMMARY` columns) with each obstacle's total force on the arm (F_x, F_z [N]),
@@ -180,50 +211,32 @@ def world_contacts(q, qd, pvec, out, summary):
             summary[o, c] = 0.0
     if n_obstacles == 0:
         return 0
-    n = contact_points(pvec)
+    samples = np.empty((3 * (contact_points(pvec) - 1), 4))
     J = np.empty((2, N_DOF))
     touching = 0
-    px = 0.0
-    pz = 0.0
-    phi = 0.0
-    for i in range(3):
-        d = q[i]
-        k = q[3 + i]
-        cf = math.cos(phi)
-        sf = math.sin(phi)
-        for j in range(1, n if _section_may_touch(pvec, n_obstacles, px, pz, cf, sf, d, k) else 1):
-            u = j / (n - 1)
-            a = u * k * d
-            c = math.cos(a)
-            s = math.sin(a)
-            _, _, S, C, _, _, _, _ = arc_functions_cs(a, c, s)
-            x = px + d * u * (cf * S - sf * C)
-            z = pz + d * u * (sf * S + cf * C)
-            for o in range(n_obstacles):
-                gap, nx, nz = _gap(pvec, o, x, z)
-                if gap >= 0.0:
-                    continue
-                point_jacobian(q, i, u, J)
-                vx = 0.0
-                vz = 0.0
-                for col in range(N_DOF):
-                    vx += J[0, col] * qd[col]
-                    vz += J[1, col] * qd[col]
-                fx, fz, fn = _contact_force(pvec, gap, nx, nz, vx, vz)
-                if fn > 0.0:
-                    _add_force(J, fx, fz, out)
-                    touching += 1
-                    if o < summary.shape[0]:
-                        summary[o, 0] += fx
-                        summary[o, 1] += fz
-                        summary[o, 2] += 1.0
-                        summary[o, 3] += fn
-                        summary[o, 4] += fn * x
-                        summary[o, 5] += fn * z
-        _, _, S, C, _, _, _, _ = arc_functions_cs(k * d, math.cos(k * d), math.sin(k * d))
-        px += d * (cf * S - sf * C)
-        pz += d * (sf * S + cf * C)
-        phi += k * d
+    for m in range(_contact_samples(q, pvec, n_obstacles, samples)):
+        i, u, x, z = int(samples[m, 0]), samples[m, 1], samples[m, 2], samples[m, 3]
+        for o in range(n_obstacles):
+            gap, nx, nz = _gap(pvec, o, x, z)
+            if gap >= 0.0:
+                continue
+            point_jacobian(q, i, u, J)
+            vx = 0.0
+            vz = 0.0
+            for col in range(N_DOF):
+                vx += J[0, col] * qd[col]
+                vz += J[1, col] * qd[col]
+            fx, fz, fn = _contact_force(pvec, gap, nx, nz, vx, vz)
+            if fn > 0.0:
+                _add_force(J, fx, fz, out)
+                touching += 1
+                if o < summary.shape[0]:
+                    summary[o, 0] += fx
+                    summary[o, 1] += fz
+                    summary[o, 2] += 1.0
+                    summary[o, 3] += fn
+                    summary[o, 4] += fn * x
+                    summary[o, 5] += fn * z
     return touching
 
 
@@ -304,29 +317,12 @@ def world_potential(q, pvec):
     n_obstacles = int(pvec[P_N_OBSTACLES])
     if n_obstacles == 0:
         return potential
-    n = contact_points(pvec)
-    px = 0.0
-    pz = 0.0
-    phi = 0.0
-    for i in range(3):
-        d = q[i]
-        k = q[3 + i]
-        cf = math.cos(phi)
-        sf = math.sin(phi)
-        for j in range(1, n if _section_may_touch(pvec, n_obstacles, px, pz, cf, sf, d, k) else 1):
-            u = j / (n - 1)
-            a = u * k * d
-            _, _, S, C, _, _, _, _ = arc_functions_cs(a, math.cos(a), math.sin(a))
-            x = px + d * u * (cf * S - sf * C)
-            z = pz + d * u * (sf * S + cf * C)
-            for o in range(n_obstacles):
-                gap, _, _ = _gap(pvec, o, x, z)
-                if gap < 0.0:
-                    potential += 0.5 * pvec[P_CONTACT_STIFFNESS] * gap * gap
-        _, _, S, C, _, _, _, _ = arc_functions_cs(k * d, math.cos(k * d), math.sin(k * d))
-        px += d * (cf * S - sf * C)
-        pz += d * (sf * S + cf * C)
-        phi += k * d
+    samples = np.empty((3 * (contact_points(pvec) - 1), 4))
+    for m in range(_contact_samples(q, pvec, n_obstacles, samples)):
+        for o in range(n_obstacles):
+            gap, _, _ = _gap(pvec, o, samples[m, 2], samples[m, 3])
+            if gap < 0.0:
+                potential += 0.5 * pvec[P_CONTACT_STIFFNESS] * gap * gap
     return potential
 
 
