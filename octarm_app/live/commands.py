@@ -30,6 +30,7 @@ from .inputs import (
     InvalidCommandError,
     check_params,
 )
+from .world_inputs import PULL_STIFFNESS
 
 STEP_SECONDS = 0.01  # [s] simulated time advanced by one `Step` command
 MAX_STEP_SECONDS = 1.0  # [s] longest `Step`
@@ -48,6 +49,10 @@ __all__ = [
     "SetTarget",
     "SetTau",
     "SetTauVector",
+    "StartPull",
+    "MovePull",
+    "EndPull",
+    "SetPullStiffness",
     "Step",
     "UpdateParams",
 ]
@@ -162,6 +167,56 @@ class SetControlGains:
         object.__setattr__(self, "zeta", CONTROL_ZETA.check(self.zeta))
 
 
+@dataclass(frozen=True)
+class StartPull:
+    """Pull the material point (section 0..2, u in [0, 1]) toward the anchor (x, z) [m] with a spring
+    (`SetPullStiffness`) whose force is capped (`world_inputs.PULL_MAX_FORCE`); the anchor within the
+    target's range (`inputs.TARGET_X`, `inputs.TARGET_Z`). Replaces a pull already acting."""
+
+    section: int
+    u: float
+    x: float
+    z: float
+
+    def __post_init__(self) -> None:
+        s = self.section
+        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= 2:
+            raise InvalidCommandError(f"pull section must be an integer in 0..2 (0-based), got {s!r}")
+        u = self.u
+        if isinstance(u, bool) or not isinstance(u, (int, float)) or not 0.0 <= u <= 1.0:  # NaN fails too
+            raise InvalidCommandError(f"pull u must be a number in [0, 1], got {u!r}")
+        object.__setattr__(self, "u", float(u) + 0.0)
+        object.__setattr__(self, "x", TARGET_X.check(self.x))
+        object.__setattr__(self, "z", TARGET_Z.check(self.z))
+
+
+@dataclass(frozen=True)
+class MovePull:
+    """Move the acting pull's anchor to (x, z) [m] (within `inputs.TARGET_X`, `inputs.TARGET_Z`)."""
+
+    x: float
+    z: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "x", TARGET_X.check(self.x))
+        object.__setattr__(self, "z", TARGET_Z.check(self.z))
+
+
+@dataclass(frozen=True)
+class EndPull:
+    """Release the pull (nothing happens if none acts)."""
+
+
+@dataclass(frozen=True)
+class SetPullStiffness:
+    """The pull's spring [N/m] (`world_inputs.PULL_STIFFNESS`), now and for the pulls to come."""
+
+    stiffness: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stiffness", PULL_STIFFNESS.check(self.stiffness))
+
+
 STATE_LIMIT = MAX_MAGNITUDE  # largest |q_i| or |q'_i| a command may carry
 
 
@@ -240,6 +295,10 @@ Command = (
     | Step
     | Reset
     | LoadPreset
+    | StartPull
+    | MovePull
+    | EndPull
+    | SetPullStiffness
 )
 COMMAND_TYPES = (
     SetTau,
@@ -255,5 +314,9 @@ COMMAND_TYPES = (
     Pause,
     Step,
     Reset,
+    StartPull,
+    MovePull,
+    EndPull,
+    SetPullStiffness,
     LoadPreset,
 )

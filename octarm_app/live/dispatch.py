@@ -19,25 +19,30 @@ from ..core.control import CONTROLLER_KINDS
 from ..core.limits import short_section, short_section_message
 from .commands import (
     Command,
+    EndPull,
     InvalidCommandError,
     LoadPreset,
+    MovePull,
     Pause,
     Play,
     Reset,
     SetControlGains,
     SetControlMode,
     SetInputSource,
+    SetPullStiffness,
     SetSpeed,
     SetState,
     SetTarget,
     SetTau,
     SetTauVector,
+    StartPull,
     Step,
     UpdateParams,
 )
 from .diagnostics import DiagnosticsClock
 from .pacing import Pacer
 from .state import PHYSICS_DT, LiveState
+from .world import Pull
 
 # Set while `warmup.warm_up_controllers` runs: a first start compiles the controllers for ~10-20 s after
 # the arm is live, and choosing a law meanwhile is refused with a notice instead of stalling the engine.
@@ -88,6 +93,20 @@ class Dispatcher:
             case SetControlGains(omega=omega, zeta=zeta):
                 s.control.set_gains(omega, zeta)
                 s.event("control gains", omega=omega, zeta=zeta)
+            case StartPull(section=section, u=u, x=x, z=z):
+                s.set_pull(Pull(section, u, (x, z)))
+                s.event("pull", section=section + 1, u=u, anchor=[x, z], stiffness=s.pull_stiffness)
+            case MovePull(x=x, z=z):
+                if s.pull is None:
+                    raise InvalidCommandError("no pull is acting: click a point of the arm first")
+                s.set_pull(Pull(s.pull.section, s.pull.u, (x, z)))
+            case EndPull():
+                if s.pull is not None:
+                    s.set_pull(None)
+                    s.event("pull released")
+            case SetPullStiffness(stiffness=stiffness):
+                s.pull_stiffness = stiffness
+                s.set_pull(s.pull)
             case Play():
                 self._refuse_after_a_failure()
                 s.running = True
@@ -130,8 +149,7 @@ class Dispatcher:
             params = s.params.replace(**changes)
         except (TypeError, ValueError) as exc:  # e.g. section masses that no longer sum up
             raise InvalidCommandError(f"parameters not changed: {exc}") from None
-        s.params = params
-        s.pvec = params.to_vector()
+        s.set_params(params)
         s.control.arm_changed()
         s.param_log.change(s.step, params)
         s.event("params", changes=_plain(changes))
@@ -162,6 +180,7 @@ class Dispatcher:
         s.partial_t = None
         s.failure = None
         s.control.restart()  # the reference (or the Python controller) restarts at the new state
+        s.refresh_world()
         # Recorded from the next sample on (a sample now could repeat the last one's time).
         s.event("state set", q=list(q), qd=list(qd))
         self._diagnostics.update(s, self._lock, force=True)
@@ -173,4 +192,11 @@ class Dispatcher:
 
 
 def _plain(changes) -> dict:
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in dict(changes).items()}
+    """The changes as plain data (JSON-ready, for the sidecar's events)."""
+
+    def plain(v):
+        if isinstance(v, (tuple, list)):
+            return [plain(x) for x in v]
+        return v.to_dict() if hasattr(v, "to_dict") else v
+
+    return {k: plain(v) for k, v in dict(changes).items()}

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,6 +31,8 @@ from ..core.control import (
 )
 from ..core.limits import MAX_MAGNITUDE
 from ..kernels.layout import CHANNEL_UNITS
+from .input_types import ChoiceInput, InvalidCommandError, NumberInput, VectorInput
+from .world_inputs import PAYLOAD, WORLD_INPUTS, check_world_change, check_world_fits
 
 __all__ = [
     "DAMPING",
@@ -60,75 +61,6 @@ __all__ = [
 
 SLIDER_STEPS = 200  # steps across a torque slider's range
 TAU_LIMIT = MAX_MAGNITUDE  # [N or N m^2] largest torque magnitude any command may carry
-
-
-class InvalidCommandError(ValueError):
-    """A setting or command with invalid values; the message names the field and what is allowed."""
-
-
-@dataclass(frozen=True)
-class NumberInput:
-    """A number the user may set: ``min <= value <= max`` [unit], shown with ``step``."""
-
-    key: str  # the field it sets, e.g. "mass", "stiffness[3]"
-    label: str  # GUI label, with the unit
-    unit: str
-    min: float
-    max: float
-    step: float
-    default: float
-
-    def check(self, value: object) -> float:
-        """``value`` as a float, or `InvalidCommandError` naming the field and the range."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InvalidCommandError(f"{self.key} must be a number, got {value!r}")
-        x = float(value)
-        if not (math.isfinite(x) and self.min <= x <= self.max):
-            raise InvalidCommandError(
-                f"{self.key} must be a finite number in [{self.min:g}, {self.max:g}] {self.unit}, got {x!r}"
-            )
-        return x + 0.0  # -0.0 -> 0.0: one value per setting
-
-    def describe(self) -> dict:
-        return {
-            "key": self.key,
-            "label": self.label,
-            "unit": self.unit,
-            "min": self.min,
-            "max": self.max,
-            "step": self.step,
-            "default": self.default,
-        }
-
-
-@dataclass(frozen=True)
-class ChoiceInput:
-    """One of a fixed set of strings."""
-
-    key: str
-    label: str
-    options: tuple[str, ...]
-    default: str
-
-    def check(self, value: object) -> str:
-        if not isinstance(value, str) or value not in self.options:
-            allowed = ", ".join(repr(o) for o in self.options)
-            shown = value if not isinstance(value, str) or len(value) <= 60 else value[:60] + "..."
-            raise InvalidCommandError(f"{self.key} must be one of {allowed}, got {shown!r}")
-        return value
-
-    def describe(self) -> dict:
-        return {"key": self.key, "label": self.label, "options": list(self.options), "default": self.default}
-
-
-@dataclass(frozen=True)
-class VectorInput:
-    """Consecutive entries of a vector field shown as one widget (e.g. stiffness d1-d3)."""
-
-    key: str  # the ArmParams field
-    label: str  # GUI label, with the unit
-    start: int  # index in the field of the first entry
-    entries: tuple[NumberInput, ...]
 
 
 def _vector(
@@ -178,7 +110,9 @@ PARAM_INPUTS: dict[str, NumberInput | ChoiceInput | tuple[NumberInput, ...]] = {
     "stiffness": STIFFNESS,
     "damping": DAMPING,
     "gravity": GRAVITY,
+    "payload": PAYLOAD,
 }
+WORLD_KEYS = ("contact", "obstacles")  # ArmParams fields changed whole, checked by `world_inputs`
 
 # "Fit parameters" in the Runs folder: which fields of the arm a loaded run is fitted for (sweep keys,
 # an array's key meaning each of its entries; `octarm_app.fitting`).
@@ -226,6 +160,9 @@ def check_params(changes: dict) -> dict:
     checked: dict = {}
     for key, value in changes.items():
         spec = PARAM_INPUTS.get(key)
+        if key in WORLD_KEYS:
+            checked[key] = check_world_change(key, value)
+            continue
         if key == "section_masses":  # follows a mass change in "per_section"; ArmParams checks the sum
             if value is None:
                 checked[key] = None
@@ -235,7 +172,7 @@ def check_params(changes: dict) -> dict:
             checked[key] = tuple(_positive(v) for v in value)
             continue
         if spec is None:
-            allowed = ", ".join([*PARAM_INPUTS, "section_masses"])
+            allowed = ", ".join([*PARAM_INPUTS, *WORLD_KEYS, "section_masses"])
             raise InvalidCommandError(f"{key!r} is not a live parameter (allowed: {allowed})")
         if isinstance(spec, tuple):
             if not isinstance(value, (tuple, list)) or len(value) != len(spec):
@@ -282,9 +219,14 @@ def check_preset_fits(preset) -> None:
             raise InvalidCommandError(
                 f"{preset.source}: params.{key}: outside what the browser app offers: {exc}"
             ) from None
+    try:
+        check_world_fits(p)
+    except InvalidCommandError as exc:
+        raise InvalidCommandError(f"{preset.source}: {exc} (outside what the browser app offers)") from None
 
 
 def describe(tau: Sequence[NumberInput]) -> list[dict]:
     """The table of live inputs (for the CSV sidecar of a browser session)."""
     specs: list = [SPEED, INPUT_SOURCE, *tau, MASS, RADIUS, MASS_DISTRIBUTION, *STIFFNESS, *DAMPING, *GRAVITY]
+    specs += WORLD_INPUTS
     return [s.describe() for s in specs]

@@ -11,6 +11,7 @@ from ..core.params import ArmParams
 from .inputs import CONTROL_OMEGA, CONTROL_ZETA, NumberInput
 from .pacing import Pacer
 from .state import PHYSICS_DT, LiveState
+from .world import WorldReadout
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,8 @@ class Snapshot:
     control: np.ndarray | None = None  # the controller's last row (`layout.CONTROL_COLUMNS`)
     controllers_compiling: bool = False  # `warm_up_controllers` is running (a first start)
     python_controller: str | None = None  # ``FILE.py:NAME`` of the command line's Python controller, if any
+    world: WorldReadout = field(default_factory=WorldReadout)  # contact per obstacle, the pull (`live.world`)
+    pull_stiffness: float = 0.0  # [N/m] the pull's spring (`world_inputs.PULL_STIFFNESS`)
 
 
 def snapshot_of(state: LiveState, pacer: Pacer, applied_seq: int, compiling: bool) -> Snapshot:
@@ -87,4 +90,6 @@ def snapshot_of(state: LiveState, pacer: Pacer, applied_seq: int, compiling: boo
         control=control.row.copy() if control.driving else None,
         controllers_compiling=compiling,
         python_controller=None if control.user is None else control.user.label,
+        world=state.world,
+        pull_stiffness=state.pull_stiffness,
     )

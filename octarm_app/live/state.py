@@ -27,6 +27,8 @@ from .inputs import tau_inputs
 from .integrator_choice import IntegratorChoice
 from .param_log import ParamLog
 from .recorder import Recorder, sample_rows
+from .world import Pull, WorldReadout, world_readout, write_pull
+from .world_inputs import PULL_STIFFNESS
 
 PHYSICS_DT = 1e-3  # [s] physics grid: the integrator's dense output is sampled every PHYSICS_DT
 RECORD_EVERY = 5  # physics samples per recorded sample (200 Hz recording)
@@ -63,6 +65,9 @@ class LiveState:
         self.notice_command = 0  # sequence number of the command the notice is about
         self.diagnostics: Diagnostics | None = None
         self.preset_seq = 0  # increments on every preset loaded
+        self.pull_stiffness = PULL_STIFFNESS.default  # [N/m] the pull's spring, kept across resets
+        self.pull: Pull | None = None  # the pull acting, if any (written into pvec: `write_pull`)
+        self.world = WorldReadout()  # contact and pull at the last published state (`refresh_world`)
         self.load(preset, record_now)
 
     @property
@@ -101,8 +106,29 @@ class LiveState:
         self.integrator = IntegratorChoice()  # which of the two the next tick runs (the engine thread's)
         self.steps_accepted = 0
         self.steps_rejected = 0
+        self.set_pull(None, refresh=record_now)  # a reset lets go
         if record_now:
             self.record_initial()
+
+    def set_params(self, params: ArmParams) -> None:
+        """Put ``params`` in force (the parameter vector rebuilt, the pull kept)."""
+        self.params = params
+        self.pvec = params.to_vector()
+        self.set_pull(self.pull)
+
+    def set_pull(self, pull: Pull | None, refresh: bool = True) -> None:
+        """Start, move (a new anchor) or end (None) the pull; ``refresh``: recompute `world` (kernels)."""
+        self.pull = pull
+        write_pull(self.pvec, pull, self.pull_stiffness)
+        if refresh:
+            self.refresh_world()
+
+    def refresh_world(self) -> None:
+        """Recompute the contact summaries and the pull's force at the current state."""
+        if self.params.obstacles or self.pull is not None:
+            self.world = world_readout(self.y, self.pvec, self.pull)
+        elif self.world.pull is not None or self.world.contact.shape[0]:
+            self.world = WorldReadout()
 
     def record_initial(self) -> None:
         """Record the state at the reset, the recording's first sample."""

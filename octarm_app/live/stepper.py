@@ -148,6 +148,7 @@ class Stepper:
                     grid[keep], out_y[keep], out_tau[keep], None if out_ctrl is None else out_ctrl[keep]
                 )
             pacer.record(time.monotonic(), state.step * PHYSICS_DT)
+            state.refresh_world()
             notice = None if fault is None else self._switch_off(state, fault)
         if status == layout.STATUS_STEP_BUDGET and (written > 1 or state.partial_t is not None or probe):
             return TickResult(written - 1, None, notice)  # progress was made; the next call carries on
