@@ -188,6 +188,15 @@ class ControlPanel:
 
     # ---- building widgets ------------------------------------------------------------
 
+    def slider(self, spec: NumberInput, read, build) -> Any:
+        """A slider of another folder (World), bound like this panel's: ``read(snapshot)`` shows the
+        engine's value, ``build(value)`` makes the command an edit posts."""
+        return self._slider(spec, read, build)
+
+    def guarded(self, callback):
+        """``callback`` with its exceptions logged and reported to the browser (`_guarded`)."""
+        return self._guarded(callback)
+
     def _bind(self, handle, read, build: Callable[[object], object]) -> Binding:
         binding = Binding(handle, read)
         self._bindings.append(binding)

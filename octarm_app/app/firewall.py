@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
+import weakref
 from collections.abc import Callable
 
 import viser
@@ -86,14 +87,41 @@ def install(server: viser.ViserServer, on_refused: Callable[[int, object], None]
 
 
 def install_pose_filter(
-    server: viser.ViserServer, check: PoseCheck, on_refused: Callable[[int, str], None]
+    server: viser.ViserServer,
+    check: PoseCheck,
+    on_refused: Callable[[int, str], None],
+    owns: Callable[[str], bool],
 ) -> None:
-    """Put ``check`` in front of viser's handlers of transform-control drags (the target gizmo).
+    """Put ``check`` in front of viser's handlers of the drags of the gizmos ``owns(name)`` names.
 
     viser stores a dragged gizmo's pose as the browser sends it and echoes it to
     the other browsers. ``check(name, position, wxyz)`` returns the pose to keep
     instead (e.g. projected onto the motion plane), or None to drop the message;
     a dropped message never reaches viser, and ``on_refused(client_id, name)``
-    is told.
+    is told. Each part of the app installs its own check for its own gizmos
+    (the controller's target, the obstacles, the pull's handle); a drag of a
+    gizmo no check owns is dropped.
     """
-    viser_internals.filter_transform_controls(server, check, on_refused)
+    entries = _POSE_CHECKS.get(server)
+    if entries is None:
+        entries = _POSE_CHECKS[server] = []
+        chosen: dict[str, Callable[[int, str], None]] = {}
+
+        def dispatch(name: str, position: tuple, wxyz: tuple):
+            for owner, entry_check, entry_refused in list(entries):
+                if owner(name):
+                    chosen[name] = entry_refused
+                    return entry_check(name, position, wxyz)
+            chosen.pop(name, None)
+            return None
+
+        def refused(client_id: int, name: str) -> None:
+            handler = chosen.get(name)
+            if handler is not None:
+                handler(client_id, name)
+
+        viser_internals.filter_transform_controls(server, dispatch, refused)
+    entries.append((owns, check, on_refused))
+
+
+_POSE_CHECKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # server -> [(owns, check, refused)]

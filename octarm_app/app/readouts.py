@@ -40,6 +40,10 @@ def format_readouts(snap: Snapshot) -> str:
         ]
     if snap.target is not None:
         rows.append(("control", format_control(snap).replace("**", "")))
+    if snap.params.obstacles:
+        rows.append(("contact", format_contact(snap)))
+    if snap.world.pull is not None:
+        rows.append(("pull", format_pull(snap)))
     rate = 1.0 / (RECORD_EVERY * PHYSICS_DT)
     recording = f"{snap.recorded:,} / {snap.recorder_capacity:,} samples at {rate:g} Hz"
     if snap.recorder_dropped:
@@ -85,3 +89,28 @@ def format_control(snap: Snapshot) -> str:
     elif snap.control[K_SATURATED] == 1.0:
         line += ". Torques at their limits (the slider ranges)"
     return line
+
+
+def format_contact(snap: Snapshot) -> str:
+    """Each obstacle's contact force on the arm [N] and its points in contact (the arrows' scale)."""
+    cells = []
+    contact = snap.world.contact
+    for o, obstacle in enumerate(snap.params.obstacles):
+        name = "floor/wall" if obstacle.kind == "plane" else "disc"
+        if o < contact.shape[0] and contact[o, 2] > 0:
+            force = math.hypot(contact[o, 0], contact[o, 1])
+            cells.append(f"{o + 1} {name}: {force:.3g} N, {int(contact[o, 2])} pts")
+        else:
+            cells.append(f"{o + 1} {name}: free")
+    return "; ".join(cells) + " (arrows 1 cm/N)"
+
+
+def format_pull(snap: Snapshot) -> str:
+    """The pull: its point (section, u), the anchor and the force [N]."""
+    pull = snap.world.pull
+    assert pull is not None
+    fx, fz = pull.force
+    return (
+        f"section {pull.section + 1} u = {pull.u:.2f} to ({pull.anchor[0]:+.3f}, {pull.anchor[1]:+.3f}) m: "
+        f"{pull.magnitude:.3g} N ({fx:+.3g}, {fz:+.3g}), {snap.pull_stiffness:g} N/m"
+    )

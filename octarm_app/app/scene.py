@@ -90,6 +90,11 @@ class ArmScene:
         if not ghost:
             self._frame_camera(server, q)
 
+    def on_click(self, callback) -> None:
+        """Call ``callback(event)`` when a browser clicks a section's tube (the event has the click's ray)."""
+        for tube in self.tubes:
+            tube.on_click(callback)
+
     def remove(self) -> None:
         for node in (self.spline, *self.tubes, self.tip):
             node.remove()

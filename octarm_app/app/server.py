@@ -53,6 +53,8 @@ from .startup import (
     warm_up_in_background,
 )
 from .target import PATH_SECONDS, TargetControl
+from .world_panel import WorldPanel
+from .world_view import WorldView
 
 log = logging.getLogger(__name__)
 
@@ -100,6 +102,8 @@ class ArmApp:
         self.controls = ControlPanel(server, engine, presets, files)
         self.target = TargetControl(server, self.controls.post_from, self.controls.notify)
         self.runs = RunsPanel(server, engine, self.controls.post_from, self.controls.notify)
+        self.world_panel = WorldPanel(server, engine, self.controls)
+        self.world = WorldView(server, engine, self.controls.post_from, self.controls.notify)
         gui = server.gui
         with gui.add_folder("Readouts"):
             self.readouts = gui.add_markdown(format_readouts(snap))
@@ -140,11 +144,12 @@ class ArmApp:
         # The scene last: it is the one part of the page that runs kernels (the backbone's), so the
         # folders are there first on a first start, which compiles them.
         self.scene = ArmScene(server, snap.q, snap.params.radius)
+        self.scene.on_click(self.controls.guarded(self.world.on_arm_click))
         server.on_client_connect(self._on_connect)
 
     def hold(self) -> InputHold:
         """Disable every input until the returned hold is released (the engine is not live yet)."""
-        return InputHold(input_handles(self.controls, self.controls.downloads, self.runs))
+        return InputHold(input_handles(self.controls, self.controls.downloads, self.runs, self.world_panel))
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         snap = self.engine.snapshot()
@@ -162,6 +167,7 @@ class ArmApp:
         with self.server.atomic():
             self.scene.update(snap)
             self.target.update(snap)
+            self.world.update(snap)
             self.runs.update(snap)
         if snap.failure_seq != self._failure_seq:
             self._failure_seq = snap.failure_seq

@@ -69,7 +69,7 @@ class TargetControl:
         )
         scene.add_icosphere(f"{GIZMO}/marker", radius=0.012, color=TARGET_COLOR)
         self.gizmo.on_update(self._on_drag)
-        firewall.install_pose_filter(server, plane_pose, self._on_refused)
+        firewall.install_pose_filter(server, plane_pose, self._on_refused, lambda name: name == GIZMO)
         self.path = scene.add_line_segments(
             "/control/tip_path",
             np.zeros((PATH_SEGMENTS, 2, 3), dtype=np.float32),

@@ -45,7 +45,7 @@ def _check_position(name: str, value, specs=(OBSTACLE_X, OBSTACLE_Z)) -> None:
 
 
 def check_obstacle(value: object, index: int = 0) -> Obstacle:
-    """One obstacle (a `Plane`, a `Disc` or its dict) within the declared box; `InvalidCommandError` if not."""
+    """One obstacle (a `Plane`, a `Disc` or its dict) within the declared box, or `InvalidCommandError`."""
     name = f"obstacles[{index}]"
     try:
         obstacle = Obstacle.of(value)  # type: ignore[arg-type]  (any value: Obstacle.of refuses the rest)
@@ -98,7 +98,8 @@ def check_world_change(key: str, value: object) -> object:
 
 def check_world_fits(params: ArmParams) -> None:
     """Refuse a world the World folder cannot show: `InvalidCommandError` naming the field."""
-    for key, value in (("payload", params.payload), ("contact", params.contact), ("obstacles", params.obstacles)):
+    world = (("payload", params.payload), ("contact", params.contact), ("obstacles", params.obstacles))
+    for key, value in world:
         try:
             check_world_change(key, value)
         except InvalidCommandError as exc:
