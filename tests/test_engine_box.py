@@ -2,7 +2,11 @@
 
 For each shipped preset the app offers, and each corner of mass x radius x
 stiffness x damping x torques (all six at +max, all at -max) of the box
-declared in `octarm_app.live.inputs`, with gravity at a corner too, the engine
+declared in `octarm_app.live.inputs`, with gravity at a corner too, the world's
+inputs at a corner with them (payload with the mass; contact stiffness, damping
+and friction with the arm's stiffness, damping and radius) and a floor just
+below the base, and a pull at its largest stiffness on the tip toward a far
+anchor (its force at the cap) in half of the runs, the engine
 integrates up to `SIM_SECONDS` of simulated time, or `WALL_SECONDS` of wall
 time where a corner is so stiff that it runs slower than that. The only stop
 allowed is the physical one, a section reaching its minimum length; a
@@ -21,13 +25,15 @@ import numpy as np
 import pytest
 
 from octarm_app.app.server import app_presets
+from octarm_app.core.world import Plane
 from octarm_app.io.presets import load_preset
 from octarm_app.live import engine as eng
-from octarm_app.live import inputs
+from octarm_app.live import inputs, world_inputs
 
 SIM_SECONDS = 2.0  # [s] simulated per corner
 WALL_SECONDS = 2.0  # [s] of wall time at most per corner
 CORNERS = list(itertools.product(("min", "max"), repeat=4))
+FLOOR = Plane(point=(0.0, -0.1), normal=(0.0, 1.0))  # the arm falls onto it under the corners' gravity
 
 
 def _corner_params(preset, mass, radius, stiffness, damping):
@@ -38,6 +44,13 @@ def _corner_params(preset, mass, radius, stiffness, damping):
         stiffness=tuple(pick[stiffness](s) for s in inputs.STIFFNESS),
         damping=tuple(pick[damping](s) for s in inputs.DAMPING),
         gravity=tuple(s.max if i == 0 else s.min for i, s in enumerate(inputs.GRAVITY)),
+        payload=pick[mass](world_inputs.PAYLOAD),
+        contact={
+            "stiffness": pick[stiffness](world_inputs.CONTACT_STIFFNESS),
+            "damping": pick[damping](world_inputs.CONTACT_DAMPING),
+            "friction": pick[radius](world_inputs.CONTACT_FRICTION),
+        },
+        obstacles=(FLOOR,),
     )
 
 
@@ -68,6 +81,9 @@ def test_box_corners_have_no_numerical_failure(presets, name):
             engine._apply(eng.SetInputSource("sliders"))
             tau = tuple(sign * spec.max for spec in engine.snapshot().tau_inputs)
             engine._apply(eng.SetTauVector(tau))
+            if sign < 0:  # a pull at its stiffest toward a far anchor: its force at the cap
+                engine._apply(eng.SetPullStiffness(world_inputs.PULL_STIFFNESS.max))
+                engine._apply(eng.StartPull(2, 1.0, inputs.TARGET_X.max, inputs.TARGET_Z.max))
             started = time.monotonic()
             while time.monotonic() - started < WALL_SECONDS:
                 snap = engine.snapshot()

@@ -771,3 +771,86 @@ def test_server_stops_cleanly_and_its_log_has_no_app_traceback(app, capsys):
             f"{len(tbs)} x, e.g.:\n" + "\n".join(ln[:200] for ln in tbs[0][-12:]) for tbs in groups.values()
         )
         pytest.fail(f"{len(in_app)} tracebacks through octarm_app code, {len(groups)} kinds:\n{excerpt}")
+
+
+OBSTACLE = "/world/obstacle0"
+PULL = "/world/pull"
+
+
+def _pull_line(client: ViserClient) -> str:
+    text = readouts(client) or ""
+    return next((line for line in text.splitlines() if "| pull |" in line), "")
+
+
+def _click(name: str, origin, direction) -> bytes:
+    return msgspec.msgpack.encode(
+        {"type": "SceneNodeClickMessage", "name": name, "instance_index": None, "ray_origin": origin,
+         "ray_direction": direction, "screen_pos": (0.5, 0.5), "modifier": None, "owner": ""}
+    )  # fmt: skip
+
+
+def _pose(name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0)) -> bytes:
+    return msgspec.msgpack.encode(
+        {"type": "TransformControlsUpdateMessage", "name": name, "wxyz": wxyz, "position": position,
+         "owner": ""}
+    )  # fmt: skip
+
+
+def _shown_positions_ok(observer: ViserClient, name: str, limit: float) -> list:
+    with observer.lock:
+        shown = list(observer.positions.get(name, []))
+    ok = [all(math.isfinite(v) for v in p) and p[1] == 0.0 and max(map(abs, p)) <= limit for p in shown]
+    return [p for p, good in zip(shown, ok) if not good]
+
+
+def test_forged_obstacle_and_pull_poses_and_clicks_are_dropped(app):
+    """An obstacle's gizmo and the pull's handle take only finite poses within their declared ranges
+    (projected onto the plane); a click whose ray is not finite or misses the arm starts no pull."""
+    with ViserClient(app.url) as hostile, ViserClient(app.url) as observer:
+        while observer.wait_for(lambda: OBSTACLE in observer.scene, 1.0):  # leftovers of the storm
+            hostile.click("remove obstacle")
+            observer.wait_for(lambda: OBSTACLE not in observer.scene, 2.0)
+        hostile.click("Pause")
+        hostile.click("add disc")
+        assert observer.wait_for(lambda: OBSTACLE in observer.scene, 10.0), "add disc drew no obstacle"
+        hostile.send_raw(_pose(OBSTACLE, (0.4, 0.3, -0.5), (0.9, 0.1, 0.3, 0.2)))  # valid, off the plane
+        moved = (0.4, 0.0, -0.5)
+        assert observer.wait_for(lambda: observer.scene.get(OBSTACLE, {}).get("position") == moved, 5.0)
+        for position, wxyz in [*HOSTILE_POSES, ((2.5, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))]:
+            for name in (OBSTACLE, "/world/obstacle7", PULL):
+                hostile.send_raw(_pose(name, position, wxyz))
+        bad_rays = [
+            ((math.nan, -1.0, 0.0), (0.0, 1.0, 0.0)),
+            ((0.5, -1.0, 0.0), (math.inf, 1.0, 0.0)),
+            ((0.5, -1.0, 0.0), (1.0, 0.0, 0.0)),  # parallel to the motion plane
+            ((0.5, -1.0, 0.0), (0.0, -1.0, 0.0)),  # pointing away from it
+            ((4.0, -1.0, 4.0), (0.0, 1.0, 0.0)),  # far from the arm
+            ((1e308, -1.0, 0.0), (1e308, 1e-300, 0.0)),
+        ]
+        for origin, direction in bad_rays:
+            hostile.send_raw(_click("/arm/section3", origin, direction))
+        hostile.send_raw(_click("/arm/section3", (0.5, 0.0), (0.0, 1.0, 0.0)))  # malformed
+        time.sleep(1.5)
+        assert app.alive()
+        assert _pull_line(observer) == "", f"a forged click started a pull: {_pull_line(observer)}"
+        assert observer.scene.get(OBSTACLE, {}).get("position") == (0.4, 0.0, -0.5)
+        assert not _shown_positions_ok(observer, OBSTACLE, 2.0)
+        assert "/world/obstacle7" not in observer.positions
+        # A real click on the arm: the ray through the middle of its backbone.
+        with observer.lock:
+            points = np.asarray(observer.scene["/arm/backbone"]["points"], dtype=float).reshape(-1, 3)
+        x, _, z = points[len(points) // 2]
+        hostile.send_raw(_click("/arm/section2", (float(x), -1.0, float(z)), (0.0, 1.0, 0.0)))
+        assert observer.wait_for(lambda: "section 2 u =" in _pull_line(observer), 10.0), _pull_line(observer)
+        for position, wxyz in HOSTILE_POSES:
+            hostile.send_raw(_pose(PULL, position, wxyz))
+        hostile.send_raw(_pose(PULL, (0.5, 0.2, 0.6), (0.9, 0.1, 0.3, 0.2)))  # valid
+        moved_to = "(+0.500, +0.600)"
+        assert observer.wait_for(lambda: moved_to in _pull_line(observer), 5.0), _pull_line(observer)
+        time.sleep(0.5)
+        assert not _shown_positions_ok(observer, PULL, 5.0)
+        hostile.click("release pull")
+        assert observer.wait_for(lambda: _pull_line(observer) == "", 5.0)
+        hostile.click("remove obstacle")
+        assert observer.wait_for(lambda: OBSTACLE not in observer.scene, 5.0)
+        hostile.click("Play")

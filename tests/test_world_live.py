@@ -96,7 +96,7 @@ def test_preset_with_a_world_outside_the_folder_is_refused():
 
     preset = load_preset("world_floor_rest")
     far = dataclasses.replace(preset, params=preset.params.replace(contact={"stiffness": 2e5}))
-    with pytest.raises(inputs.InvalidCommandError, match="contact.stiffness"):
+    with pytest.raises(inputs.InvalidCommandError, match=r"contact\.stiffness"):
         inputs.check_preset_fits(far)
 
 
