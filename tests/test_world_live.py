@@ -189,3 +189,19 @@ def test_moved_obstacles_keep_their_shape():
     assert moved_obstacle(plane, 0.3, -0.1) == Plane(point=(0.3, -0.1), normal=(0.0, 1.0))
     disc = Disc(center=(0.5, 0.2), radius=0.04)
     assert moved_obstacle(disc, 0.1, 0.0) == Disc(center=(0.1, 0.0), radius=0.04)
+
+
+def test_readouts_show_each_obstacles_contact_and_the_pull(warm):
+    from octarm_app.app.readouts import format_readouts
+
+    engine = _engine()
+    floor = Plane(point=(0.0, -0.5), normal=(0.0, 1.0))
+    disc = Disc(center=(0.6, 0.06), radius=0.05)
+    engine._apply(eng.UpdateParams({"obstacles": (floor, disc)}))
+    engine._apply(eng.StartPull(1, 0.5, 0.45, 0.3))
+    text = format_readouts(engine.snapshot())
+    contact = next(line for line in text.splitlines() if "| contact |" in line)
+    assert "1 floor/wall: free" in contact and "2 disc: " in contact and " pts" in contact, contact
+    assert "1 cm/N" in contact
+    pull = next(line for line in text.splitlines() if "| pull |" in line)
+    assert "section 2 u = 0.50 to (+0.450, +0.300) m" in pull and "50 N/m" in pull, pull
