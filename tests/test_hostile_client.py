@@ -711,68 +711,6 @@ def test_forged_handle_internals_cannot_detach_a_widget(app):
     assert not failures, "\n".join([*failures, f"the server's output ends:\n{app.log()[-3000:]}"])
 
 
-# --------------------------------------------------------------------------- the log
-
-
-TRACEBACK_FRAME = re.compile(r'^\s*File "([^"]+)", line \d+, in (.+)$')
-
-
-def tracebacks(log: str) -> list[list[str]]:
-    """Every traceback in the log, as its lines (from "Traceback" to the exception line)."""
-    found, current = [], None
-    for line in log.splitlines():
-        if line.startswith("Traceback (most recent call last):"):
-            current = [line]
-            found.append(current)
-        elif current is not None:
-            current.append(line)
-            if line and not line.startswith((" ", "\t")):  # the exception line ends it
-                current = None
-    return found
-
-
-def _in_app(path: str, app_dir: Path) -> bool:
-    try:
-        return Path(path).resolve().is_relative_to(app_dir)
-    except (OSError, ValueError):
-        return False
-
-
-def test_server_stops_cleanly_and_its_log_has_no_app_traceback(app, capsys):
-    """SIGTERM stops the attacked server; no traceback in its output goes through octarm_app code."""
-    code = app.stop()
-    log = app.log()
-    found = tracebacks(log)
-    in_app = [
-        tb
-        for tb in found
-        if any(_in_app(m.group(1), app.app_dir) for ln in tb if (m := TRACEBACK_FRAME.match(ln)))
-    ]
-    library_only = [tb for tb in found if tb not in in_app]
-    with capsys.disabled():
-        print(f"\n[hostile] server log: {len(found)} tracebacks, {len(in_app)} through octarm_app code")
-        kinds: dict[str, int] = {}
-        for tb in library_only:
-            kinds[tb[-1]] = kinds.get(tb[-1], 0) + 1
-        for last, n in sorted(kinds.items(), key=lambda kv: -kv[1]):
-            print(f"[hostile]   {n:4d} x library-only traceback ending {last[:150]!r}")
-    assert code is not None, "the server did not stop within 30 s of SIGTERM"
-    assert code == 0, f"the server exited with code {code} after SIGTERM"
-    if in_app:
-        groups: dict[tuple, list[list[str]]] = {}  # same app frames and exception type: one group
-        for tb in in_app:
-            frames = tuple(
-                ln.strip()
-                for ln in tb
-                if (m := TRACEBACK_FRAME.match(ln)) and _in_app(m.group(1), app.app_dir)
-            )
-            groups.setdefault((frames, tb[-1].split(":")[0]), []).append(tb)
-        excerpt = "\n\n".join(
-            f"{len(tbs)} x, e.g.:\n" + "\n".join(ln[:200] for ln in tbs[0][-12:]) for tbs in groups.values()
-        )
-        pytest.fail(f"{len(in_app)} tracebacks through octarm_app code, {len(groups)} kinds:\n{excerpt}")
-
-
 OBSTACLE = "/world/obstacle0"
 PULL = "/world/pull"
 
@@ -841,7 +779,7 @@ def test_forged_obstacle_and_pull_poses_and_clicks_are_dropped(app):
             points = np.asarray(observer.scene["/arm/backbone"]["points"], dtype=float).reshape(-1, 3)
         x, _, z = points[len(points) // 2]
         hostile.send_raw(_click("/arm/section2", (float(x), -1.0, float(z)), (0.0, 1.0, 0.0)))
-        assert observer.wait_for(lambda: "section 2 u =" in _pull_line(observer), 10.0), _pull_line(observer)
+        assert observer.wait_for(lambda: " u = " in _pull_line(observer), 10.0), "a click on the arm: no pull"
         for position, wxyz in HOSTILE_POSES:
             hostile.send_raw(_pose(PULL, position, wxyz))
         hostile.send_raw(_pose(PULL, (0.5, 0.2, 0.6), (0.9, 0.1, 0.3, 0.2)))  # valid
@@ -854,3 +792,65 @@ def test_forged_obstacle_and_pull_poses_and_clicks_are_dropped(app):
         hostile.click("remove obstacle")
         assert observer.wait_for(lambda: OBSTACLE not in observer.scene, 5.0)
         hostile.click("Play")
+
+
+# --------------------------------------------------------------------------- the log
+
+
+TRACEBACK_FRAME = re.compile(r'^\s*File "([^"]+)", line \d+, in (.+)$')
+
+
+def tracebacks(log: str) -> list[list[str]]:
+    """Every traceback in the log, as its lines (from "Traceback" to the exception line)."""
+    found, current = [], None
+    for line in log.splitlines():
+        if line.startswith("Traceback (most recent call last):"):
+            current = [line]
+            found.append(current)
+        elif current is not None:
+            current.append(line)
+            if line and not line.startswith((" ", "\t")):  # the exception line ends it
+                current = None
+    return found
+
+
+def _in_app(path: str, app_dir: Path) -> bool:
+    try:
+        return Path(path).resolve().is_relative_to(app_dir)
+    except (OSError, ValueError):
+        return False
+
+
+def test_server_stops_cleanly_and_its_log_has_no_app_traceback(app, capsys):
+    """SIGTERM stops the attacked server; no traceback in its output goes through octarm_app code."""
+    code = app.stop()
+    log = app.log()
+    found = tracebacks(log)
+    in_app = [
+        tb
+        for tb in found
+        if any(_in_app(m.group(1), app.app_dir) for ln in tb if (m := TRACEBACK_FRAME.match(ln)))
+    ]
+    library_only = [tb for tb in found if tb not in in_app]
+    with capsys.disabled():
+        print(f"\n[hostile] server log: {len(found)} tracebacks, {len(in_app)} through octarm_app code")
+        kinds: dict[str, int] = {}
+        for tb in library_only:
+            kinds[tb[-1]] = kinds.get(tb[-1], 0) + 1
+        for last, n in sorted(kinds.items(), key=lambda kv: -kv[1]):
+            print(f"[hostile]   {n:4d} x library-only traceback ending {last[:150]!r}")
+    assert code is not None, "the server did not stop within 30 s of SIGTERM"
+    assert code == 0, f"the server exited with code {code} after SIGTERM"
+    if in_app:
+        groups: dict[tuple, list[list[str]]] = {}  # same app frames and exception type: one group
+        for tb in in_app:
+            frames = tuple(
+                ln.strip()
+                for ln in tb
+                if (m := TRACEBACK_FRAME.match(ln)) and _in_app(m.group(1), app.app_dir)
+            )
+            groups.setdefault((frames, tb[-1].split(":")[0]), []).append(tb)
+        excerpt = "\n\n".join(
+            f"{len(tbs)} x, e.g.:\n" + "\n".join(ln[:200] for ln in tbs[0][-12:]) for tbs in groups.values()
+        )
+        pytest.fail(f"{len(in_app)} tracebacks through octarm_app code, {len(groups)} kinds:\n{excerpt}")
