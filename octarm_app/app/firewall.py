@@ -90,7 +90,7 @@ def install_pose_filter(
     server: viser.ViserServer,
     check: PoseCheck,
     on_refused: Callable[[int, str], None],
-    owns: Callable[[str], bool],
+    owns: Callable[[str], bool] | None = None,
 ) -> None:
     """Put ``check`` in front of viser's handlers of the drags of the gizmos ``owns(name)`` names.
 
@@ -100,11 +100,11 @@ def install_pose_filter(
     a dropped message never reaches viser, and ``on_refused(client_id, name)``
     is told. Each part of the app installs its own check for its own gizmos
     (the controller's target, the obstacles, the pull's handle); a drag of a
-    gizmo no check owns is dropped.
+    gizmo no check owns is dropped. ``owns`` None: every gizmo not owned by an earlier check.
     """
     entries = _POSE_CHECKS.get(server)
     if entries is None:
-        entries = _POSE_CHECKS[server] = []
+        entries = []
         chosen: dict[str, Callable[[int, str], None]] = {}
 
         def dispatch(name: str, position: tuple, wxyz: tuple):
@@ -121,7 +121,8 @@ def install_pose_filter(
                 handler(client_id, name)
 
         viser_internals.filter_transform_controls(server, dispatch, refused)
-    entries.append((owns, check, on_refused))
+        _POSE_CHECKS[server] = entries
+    entries.append((owns or (lambda name: True), check, on_refused))
 
 
 _POSE_CHECKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # server -> [(owns, check, refused)]
