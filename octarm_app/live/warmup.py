@@ -24,7 +24,7 @@ from .integrator_choice import IMPLICIT, IMPLICIT_COMPILING
 from .state import PHYSICS_DT
 
 # Functions a cold `warm_up(controllers=False, diagnostics=False, implicit=False)` compiles (measured).
-EXPECTED_COMPILES = 53
+EXPECTED_COMPILES = 54
 
 if TYPE_CHECKING:
     from .engine import SimEngine
