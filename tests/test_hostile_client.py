@@ -708,7 +708,10 @@ def test_forged_handle_internals_cannot_detach_a_widget(app):
         driver.close()
         watcher.close()
     assert app.alive(), "the server died"
-    assert not failures, "\n".join([*failures, f"the server's output ends:\n{app.log()[-3000:]}"])
+    notes = [f"{n.get('title')}: {n.get('body')}" for n in driver.notifications]
+    assert not failures, "\n".join(
+        [*failures, f"the driver was told: {notes}", f"the server's output ends:\n{app.log()[-3000:]}"]
+    )
 
 
 OBSTACLE = "/world/obstacle0"
