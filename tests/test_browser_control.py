@@ -44,12 +44,28 @@ def plane_handle_centre(page, path) -> tuple[float, float]:
     return float(xs.mean()), float(ys.mean())
 
 
+GIZMO_SHOWN = "window.__viserSceneTree.getState()['/control/target']?.visibility === true"
+
+
+def choose_controller(page, option: str, timeout: float = 60.0) -> None:
+    """Wait for the target gizmo a chosen control law shows, choosing ``option`` in the mode dropdown
+    again while it does not: a click on an option while the dropdown re-renders can be lost."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            page.wait_for_function(GIZMO_SHOWN, timeout=5_000)
+            return
+        except sync_api.TimeoutError:
+            if time.monotonic() > deadline:
+                raise
+        page.get_by_role("combobox", name="mode", exact=True).click()
+        page.get_by_role("option", name=option).click()
+
+
 def drag_target(page, tmp_path, steps: int) -> tuple[tuple[float, float], tuple[float, float] | None]:
     """Drag the shown target gizmo by its plane handle, up and to the left on screen (toward -x and +z),
     in ``steps`` mouse moves; returns the target shown before and the one the engine settled on."""
-    page.wait_for_function(
-        "window.__viserSceneTree.getState()['/control/target']?.visibility === true", timeout=30_000
-    )
+    page.wait_for_function(GIZMO_SHOWN, timeout=30_000)
     deadline = time.monotonic() + 10
     while shown_target(page) is None and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -82,6 +98,7 @@ def test_dragging_the_target_moves_the_tip(browser, running_app, tmp_path):
     page.wait_for_function("!document.body.innerText.includes('Compiling the controllers')", timeout=180_000)
     page.get_by_role("combobox", name="mode", exact=True).click()
     page.get_by_role("option", name="tip impedance").click()
+    choose_controller(page, "tip impedance")
     start, target = drag_target(page, tmp_path, steps=20)
     assert target is not None and np.hypot(target[0] - start[0], target[1] - start[1]) >= 0.05, (
         f"the drag did not move the target: {start} -> {target}"

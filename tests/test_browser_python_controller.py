@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from test_browser import CHROMIUM, backbone_points, open_app
 from test_browser import browser as browser  # the fixture: one Chromium per test
-from test_browser_control import drag_target
+from test_browser_control import choose_controller, drag_target
 
 from octarm_app.io.controller_file import load_controller
 
@@ -84,6 +84,7 @@ def test_the_python_controller_follows_the_dragged_target(browser, example_app, 
     assert "Python: pd_controller.py:tip_pd" in offered  # its file name, not its path
     assert not any(str(EXAMPLE.parent) in o for o in offered)
     page.get_by_role("option", name="Python: pd_controller.py:tip_pd").click()
+    choose_controller(page, "Python: pd_controller.py:tip_pd")
     start, target = drag_target(page, tmp_path, steps=15)
     assert target is not None and np.hypot(target[0] - start[0], target[1] - start[1]) >= 0.03, (
         f"the drag did not move the target: {start} -> {target}"
