@@ -255,15 +255,15 @@ def world_force(q, qd, pvec, out):
         world_contacts(q, qd, pvec, out, summary)
     if pvec[P_PULL] != 0.0:
         J = np.empty((2, N_DOF))
-        fx, fz = pull_force(q, pvec, J)
+        fx, fz, _, _ = pull_force(q, pvec, J)
         _add_force(J, fx, fz, out)
 
 
 @kernel
 def pull_force(q, pvec, J):
-    """The pull's force (F_x, F_z) [N] on its point, k (anchor - p) capped at the largest force;
-    fills J (2, 6) with the point's Jacobian. The pull is an input, like the torques: its work is
-    not in `world_potential`."""
+    """The pull's force (F_x, F_z) [N] on its point, k (anchor - p) capped at the largest force, and the
+    point p (x, z) [m]; fills J (2, 6) with the point's Jacobian. The pull is an input, like the
+    torques: its work is not in `world_potential`."""
     x, z = point_jacobian(q, int(pvec[P_PULL_SECTION]), pvec[P_PULL_U], J)
     k = pvec[P_PULL_STIFFNESS]
     fx = k * (pvec[P_PULL_ANCHOR] - x)
@@ -273,7 +273,7 @@ def pull_force(q, pvec, J):
     if size > cap:
         fx *= cap / size
         fz *= cap / size
-    return fx, fz
+    return fx, fz, x, z
 
 
 @kernel

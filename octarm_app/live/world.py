@@ -98,8 +98,7 @@ def world_readout(y: np.ndarray, pvec: np.ndarray, pull: Pull | None) -> WorldRe
     readout = None
     if pull is not None:
         J = np.empty((2, layout.N_DOF))
-        x, z = kw.point_jacobian(q, pull.section, pull.u, J)
-        fx, fz = kw.pull_force(q, pvec, J)
+        fx, fz, x, z = kw.pull_force(q, pvec, J)
         readout = PullReadout(pull.section, pull.u, (float(x), float(z)), pull.anchor, (float(fx), float(fz)))
     return WorldReadout(contact, readout)
 
