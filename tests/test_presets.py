@@ -37,6 +37,7 @@ SHIPPED = {
     "world_payload_lift",
     "world_floor_rest",
     "world_disc_push",
+    "world_tip_force_ramp",
 }
 MAX_SKEW = 1e-6
 MAX_ENERGY_ERROR = 1e-3

@@ -139,8 +139,8 @@ def test_to_vector_puts_each_value_at_its_layout_offset():
     assert v[layout.P_PAYLOAD] == 0.3
     assert v[layout.P_N_LOADS] == 2
     row = lambda r: v[layout.P_LOADS + r * layout.LOAD_SIZE :][: layout.LOAD_SIZE]  # noqa: E731
-    assert row(0).tolist() == [1.0, 0.5, 1.5, -2.0]  # section stored 0-based
-    assert row(1).tolist() == [2.0, 1.0, 0.0, 3.0]
+    assert row(0).tolist() == [1.0, 0.5, 1.5, -2.0, 1.5, -2.0]  # section 0-based; in effect, constant
+    assert row(1).tolist() == [2.0, 1.0, 0.0, 3.0, 0.0, 3.0]
     assert np.all(v[layout.P_LOADS + 2 * layout.LOAD_SIZE : layout.P_N_OBSTACLES] == 0.0)
     assert v[layout.P_N_OBSTACLES] == 2
     obs = lambda r: v[layout.P_OBSTACLES + r * layout.OBSTACLE_SIZE :][: layout.OBSTACLE_SIZE]  # noqa: E731
@@ -245,7 +245,8 @@ BAD_WORLD = [  # (old, new, the message after the file's name)
      f"loads[2].at: expected an allowed value or an array of 2 values, got 'middle' (allowed: {_AT})"),
     ("force = [1.5, 0.25]", "force = [1500.0, 0.25]",
      "loads[2].force[0]: expected a number >= -1000 <= 1000, got 1500.0 "
-     "(allowed: a force's [F_x, F_z], each in [-1000, 1000] [N])"),
+     "(allowed: a force's [F_x, F_z], each in [-1000, 1000] [N], or its schedule "
+     "{x = [segments], z = [segments]})"),
     ("mass = 0.3 ", "mass = -0.3 ", f"loads[0].mass: expected a number >= 0 <= 100, got -0.3 {MASS}"),
     ("mass = 0.3 ", "force = [1.0, 1.0] ", f"loads[0].mass: a payload entry needs mass {MASS}"),
     ("at = [2, 0.5]", "mass = 1.0", f"loads[2].mass: a force entry has no mass (it has at and force) {MASS}"),

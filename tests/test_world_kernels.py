@@ -41,7 +41,7 @@ def world_pvec(
     p[L.P_PAYLOAD] = payload
     p[L.P_N_LOADS] = len(loads)
     for r, load in enumerate(loads):
-        p[L.P_LOADS + r * L.LOAD_SIZE : L.P_LOADS + (r + 1) * L.LOAD_SIZE] = load
+        p[L.P_LOADS + r * L.LOAD_SIZE : L.P_LOADS + (r + 1) * L.LOAD_SIZE] = (*load, *load[2:])  # + constant
     p[L.P_N_OBSTACLES] = len(obstacles)
     for o, (kind, *values) in enumerate(obstacles):
         row = L.P_OBSTACLES + o * L.OBSTACLE_SIZE

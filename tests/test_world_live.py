@@ -85,7 +85,7 @@ def test_world_inputs_are_declared_and_described():
 
 
 def test_shipped_world_presets_fit_the_app():
-    for name in ("world_payload_lift", "world_floor_rest", "world_disc_push"):
+    for name in ("world_payload_lift", "world_floor_rest", "world_disc_push", "world_tip_force_ramp"):
         preset = load_preset(name)
         inputs.check_preset_fits(preset)
         check_world_fits(preset.params)

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kernels.world import contact_dissipation
+from ..kernels.world import contact_dissipation, scheduled_load_power
+from .loads import load_schedule_table
 from .model import coriolis_matrix, energy, mass_matrix, tip_pose
 from .modes import modes
 from .params import ArmParams
@@ -145,6 +146,14 @@ def energy_balance_error(traj: Trajectory) -> float:
             np.ascontiguousarray(traj.q), np.ascontiguousarray(traj.qd), traj.params.to_vector(), lost
         )
         steps += 0.5 * (lost[1:] + lost[:-1]) * np.diff(traj.t)
+    if any(load.schedule is not None for load in traj.params.loads):
+        table = load_schedule_table(traj.params.loads)
+        load_power = np.empty(len(traj))
+        scheduled_load_power(
+            np.ascontiguousarray(traj.t), np.ascontiguousarray(traj.q), np.ascontiguousarray(traj.qd),
+            traj.params.to_vector(), table, load_power,
+        )  # fmt: skip
+        steps += 0.5 * (load_power[1:] + load_power[:-1]) * np.diff(traj.t)
     work = np.concatenate([[0.0], np.cumsum(steps)])
     scale = max(
         float(np.max(np.abs(traj.kinetic_energy))),

@@ -24,6 +24,7 @@ from msgspec import Meta
 
 from ..kernels import arm, layout
 from .limits import short_section, short_section_message
+from .loads import PointForce, scheduled_inputs
 from .params import ArmParams, FieldError, NonNegative, Positive, Vec2, Vec6, Vec6Positive
 
 ControllerKind = Literal["joint_pd", "computed_torque", "tip_impedance"]
@@ -325,9 +326,14 @@ def default_length_range(params: ArmParams, posture) -> tuple[float, float]:
     return max(0.5 * float(d.min()), reference_length_floor(params.min_length)), 1.5 * float(d.max())
 
 
-def held_torque_table() -> tuple[np.ndarray, np.ndarray]:
-    """Scratch for `kernels.control.controlled_advance`: a schedule table and a read-only view of it."""
-    table = np.zeros((6, layout.N_COLS))
+def held_torque_table(loads: tuple[PointForce, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """Scratch for `kernels.control.controlled_advance`: a schedule table and a read-only view of it.
+
+    Its first 6 rows are the held torque's (the kernel writes them); the rows of the scheduled point
+    forces of ``loads`` follow, so that they act in the closed loop as in an open-loop run.
+    """
+    torque = np.zeros((6, layout.N_COLS))
+    table = np.array(scheduled_inputs(torque, np.empty(0), loads)[0])
     view = table.view()
     view.setflags(write=False)
     return table, view

@@ -21,7 +21,7 @@ from msgspec import Meta
 from ..kernels import integrators as ki
 from ..kernels import layout
 from ..kernels.layout import CHANNEL_NAMES
-from .params import FieldError
+from .limits import FieldError
 
 SegmentKind = Literal["constant", "step", "ramp", "sine", "smooth_pulse"]
 SEGMENT_KIND_CODES = {

@@ -21,16 +21,18 @@ from msgspec import Meta
 
 from ..kernels import layout
 from .limits import FieldError, finite_float, finite_tuple
+from .loads import MAX_FORCE as MAX_FORCE  # the point forces' names, where the world's others are
+from .loads import TIP as TIP
+from .loads import ForceComponent as ForceComponent
+from .loads import Fraction as Fraction
+from .loads import PointForce as PointForce
+from .loads import Section as Section
+from .loads import check_at as check_at
 
 MAX_PAYLOAD = 100.0
 """Largest tip payload [kg]: a hundred times the default arm's mass, far beyond what a continuum arm
 lifts, and small enough that the payload's terms of M, h and G stay within the products the kernels
 form with `limits.MAX_MAGNITUDE` numbers."""
-
-MAX_FORCE = 1e3
-"""Largest |F_x| and |F_z| of a point force [N] (each component; |F| <= sqrt(2) * 1e3 N): some 100 times
-the weight of the default arm and its largest payloads, beyond which a run only measures how the
-integrator fails."""
 
 MIN_DISC_RADIUS = 0.01
 """Smallest disc radius [m]. Contact is tested at ``ContactModel.points_per_section`` sample points per
@@ -50,64 +52,12 @@ MAX_FRICTION = 2.0
 MIN_CONTACT_POINTS, MAX_CONTACT_POINTS = 2, 64
 """Contact sample points per section: both ends at least; at most 64 (3 x 64 points per right-hand side)."""
 
-TIP: tuple[int, float] = (layout.N_SECTIONS, 1.0)
-"""Where ``at = "tip"`` is: the end of the last section (section 3, u = 1)."""
-
-Section = Annotated[int, Meta(ge=1, le=layout.N_SECTIONS)]
-Fraction = Annotated[float, Meta(ge=0, le=1)]
-ForceComponent = Annotated[float, Meta(ge=-MAX_FORCE, le=MAX_FORCE)]
 Vec2 = tuple[float, float]
 ObstacleKind = Literal["plane", "disc"]
 OBSTACLE_KINDS: tuple[str, ...] = get_args(ObstacleKind)
 _OBSTACLE_KEYS = {"plane": ("point", "normal"), "disc": ("center", "radius")}
 _OBSTACLE_CODES = {"plane": layout.OBSTACLE_PLANE, "disc": layout.OBSTACLE_DISC}
 _UNIT_TOLERANCE = 4 * np.finfo(float).eps  # a normal this close to length 1 is kept as given
-
-
-def check_at(name: str, value: Any) -> tuple[int, float]:
-    """A point of the arm, (section 1..3, u in [0, 1]), from a pair or ``"tip"``; a `FieldError` otherwise."""
-    if isinstance(value, str):
-        if value != "tip":
-            raise FieldError(name, f"{name} must be 'tip' or (section 1..3, u in [0, 1]), got {value!r}")
-        return TIP
-    section, u = finite_tuple(name, value, 2)
-    if section not in range(1, layout.N_SECTIONS + 1) or not 0.0 <= u <= 1.0:
-        raise FieldError(name, f"{name} must be (section 1..3, u in [0, 1]) or 'tip', got {list(value)}")
-    return int(section), u
-
-
-@dataclass(frozen=True)
-class PointForce:
-    """A force fixed in the world's axes, applied at one point of the backbone.
-
-    at: (section 1..3, u in [0, 1]), u the fraction of the section's current
-    length from its base: (2, 0.5) is the middle of section 2, (3, 1.0) the tip.
-    force: (F_x, F_z) [N], each component in [-MAX_FORCE, MAX_FORCE].
-    """
-
-    at: Annotated[
-        tuple[Section, Fraction],
-        Meta(description="[section 1..3, u in [0, 1]], e.g. [2, 0.5]: mid-section 2"),
-    ] = TIP
-    force: Annotated[
-        tuple[ForceComponent, ForceComponent],
-        Meta(description=f"2 numbers (F_x, F_z), each in [-{MAX_FORCE:g}, {MAX_FORCE:g}] [N]"),
-    ] = (0.0, 0.0)
-
-    def __post_init__(self) -> None:
-        force = finite_tuple("force", self.force, 2)
-        if max(abs(f) for f in force) > MAX_FORCE:
-            raise FieldError("force", f"force components must each be in [-{MAX_FORCE:g}, {MAX_FORCE:g}] N, "
-                             f"got {list(force)}")  # fmt: skip
-        object.__setattr__(self, "at", check_at("at", self.at))
-        object.__setattr__(self, "force", force)
-
-    def row(self) -> tuple[float, float, float, float]:
-        """Its row of the parameter vector: section (0-based), u, F_x, F_z."""
-        return (float(self.at[0] - 1), self.at[1], *self.force)
-
-    def to_dict(self) -> dict:
-        return {"at": list(self.at), "force": list(self.force)}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -274,14 +224,6 @@ class ContactModel:
 World = tuple[float, tuple[PointForce, ...], tuple[Obstacle, ...], ContactModel]
 
 
-def _point_force(item: PointForce | dict) -> PointForce:
-    if isinstance(item, PointForce):
-        return item
-    if not isinstance(item, dict):
-        raise FieldError("loads", f"must be a PointForce (or its dict), got {item!r}")
-    return PointForce(**item)
-
-
 def _entries(name: str, items: Any, limit: int, make) -> tuple:
     if isinstance(items, (str, bytes, dict)) or not hasattr(items, "__len__"):
         raise FieldError(name, f"{name} must be a sequence, got {items!r}")
@@ -302,7 +244,7 @@ def check_world(payload: Any, loads: Any, obstacles: Any, contact: Any) -> World
     payload = finite_float("payload", payload)
     if not 0.0 <= payload <= MAX_PAYLOAD:
         raise FieldError("payload", f"payload must be in [0, {MAX_PAYLOAD:g}] kg, got {payload}")
-    out_loads = _entries("loads", loads, layout.MAX_LOADS, _point_force)
+    out_loads = _entries("loads", loads, layout.MAX_LOADS, PointForce.of)
     out_obstacles = _entries("obstacles", obstacles, layout.MAX_OBSTACLES, Obstacle.of)
     if isinstance(contact, dict):
         try:

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from tqdm import tqdm
 
+from ..core.loads import scheduled_inputs
 from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory
@@ -118,6 +119,9 @@ def fit(
     schedule = held_schedule(record.t, record.tau) if use_data and record.tau is not None else preset.schedule
     unknowns = resolve_unknowns(_keys(keys), preset, raw, start, bounds, inputs_from_schedule=not use_data)
     sigma, noise_source = _noise(noise, record)
+    table, breaks = scheduled_inputs(
+        schedule.table, schedule.breakpoints(float(record.t[-1])), preset.params.loads, float(record.t[-1])
+    )
     model = RecordModel(
         unknowns=unknowns,
         t=record.t,
@@ -125,8 +129,8 @@ def fit(
         sigma=sigma,
         y0=np.concatenate([preset.q0, preset.qd0]),
         pvec=preset.params.to_vector(),
-        table=np.array(schedule.table),
-        breaks=schedule.breakpoints(float(record.t[-1])),
+        table=np.array(table),
+        breaks=breaks,
         derived_section_masses=preset.params.section_masses is None,
         params=preset.params,
     )

@@ -77,8 +77,16 @@ def unwrap(info: mi.Type | None) -> tuple[mi.Type | None, str, dict]:
 
 
 def table_fields(info: mi.Type | None) -> dict[str, mi.Field] | None:
-    """A table's fields by key; None if ``info`` is not a table."""
+    """A table's fields by key; None if ``info`` is not a table (or a union with one table member,
+    as an array or a table: then the table's, which a table value is checked against)."""
     info = unwrap(info)[0]
+    if isinstance(info, mi.UnionType):
+        tables = [
+            t
+            for t in map(lambda t: unwrap(t)[0], info.types)
+            if isinstance(t, (mi.StructType, mi.DataclassType))
+        ]
+        info = tables[0] if len(tables) == 1 else None
     if isinstance(info, (mi.StructType, mi.DataclassType)):
         return {f.encode_name: f for f in info.fields}
     return None
@@ -114,7 +122,7 @@ def allowed(path: KeyPath, schema: mi.Type) -> str:
     tp, description, _ = unwrap(chain[-1])
     if isinstance(tp, mi.LiteralType):
         return ", ".join(filter(None, (description, f"one of {_alternatives(tp.values)}")))
-    if (fields := table_fields(tp)) is not None:
+    if not isinstance(tp, mi.UnionType) and (fields := table_fields(tp)) is not None:
         return f"{description or 'a table'}, with keys {', '.join(fields)}"
     for info in reversed(chain):
         if description := unwrap(info)[1]:
@@ -140,10 +148,10 @@ def describe_type(info: mi.Type | None, plural: bool = False) -> str:
             return f"{array} of {describe_type(tp.item_type, plural=True)}"
         items = {describe_type(t, plural=True) for t in tp.item_types}
         return f"{array} of {len(tp.item_types)} {items.pop() if len(items) == 1 else 'values'}"
-    if table_fields(tp) is not None:
-        return "tables" if plural else "a table"
     if isinstance(tp, mi.UnionType):
         return " or ".join(describe_type(t, plural) for t in tp.types if not isinstance(t, mi.NoneType))
+    if table_fields(tp) is not None:
+        return "tables" if plural else "a table"
     return "values" if plural else "a value"
 
 

@@ -36,9 +36,10 @@ import numpy as np
 # No import cycle: octarm_app/__init__ never imports this module, so the
 # package (and its __version__) is complete before this line runs.
 from .._version import __version__
+from ..core.loads import load_schedule_table
 from ..core.params import ArmParams
 from ..kernels.layout import CONTROL_COLUMNS, CONTROL_UNITS, SAMPLE_COLUMNS, SAMPLE_UNITS, STATE_NAMES
-from ..kernels.world import world_outputs
+from ..kernels.world import load_forces_at, world_outputs
 from .atomic_files import TempFile, renamed_into_place
 from .atomic_files import atomic_write_bytes as atomic_write_bytes  # where the command line has it
 
@@ -179,7 +180,14 @@ def _world_block(traj: Trajectory, a: int, b: int) -> np.ndarray | None:
         return None
     out = np.empty((b - a, width))
     q, qd = np.ascontiguousarray(traj.q[a:b]), np.ascontiguousarray(traj.qd[a:b])
-    world_outputs(q, qd, traj.params.to_vector(), out)
+    pvec = traj.params.to_vector()
+    world_outputs(q, qd, pvec, out)
+    loads = traj.params.loads
+    if any(load.schedule is not None for load in loads):  # the force in effect at each sample's time
+        table = load_schedule_table(loads)
+        forces = np.empty((b - a, 2 * len(loads)))
+        load_forces_at(np.ascontiguousarray(traj.t[a:b]), pvec, table, forces)
+        out[:, : forces.shape[1]] = forces
     return out
 
 

@@ -9,7 +9,8 @@ As users write them (docs/world.md, "Presets")::
     [[loads]]
     kind = "force"              # a force at a point of the arm
     at = "tip"                  # "tip" (default), or [section, u]: [2, 0.5] is the middle of section 2
-    force = [0.0, -2.0]         # [N] world x, z
+    force = [0.0, -2.0]         # [N] world x, z; or a schedule, as the torques have:
+                                # force = {z = [{kind = "ramp", end_value = -2.0, end = 1.0}]}
 
     [[obstacles]]
     kind = "plane"              # half-plane: the arm stays on the side the normal points to
@@ -40,7 +41,9 @@ from typing import Annotated, Literal
 from msgspec import Meta
 
 from ..core.limits import FieldError
+from ..core.loads import check_force_schedule
 from ..core.params import ArmParams
+from ..core.schedule import Segment
 from ..core.world import (
     MAX_FORCE,
     MAX_PAYLOAD,
@@ -62,6 +65,19 @@ _AT = (
 )
 
 
+_Segments = Annotated[
+    tuple[Segment, ...],
+    Meta(description='an array of segment tables [N], e.g. [{kind = "ramp", end_value = -2.0, end = 1.0}]'),
+]
+
+
+class ForceScheduleTable(Table, frozen=True):
+    """A scheduled force, ``force = {x = [...], z = [...]}``: segments of F_x and F_z, like the torques'."""
+
+    x: _Segments = ()
+    z: _Segments = ()
+
+
 class LoadEntry(Table, frozen=True):
     """A ``[[loads]]`` table: a tip payload (kind "payload": mass) or a point force ("force": at, force)."""
 
@@ -75,13 +91,18 @@ class LoadEntry(Table, frozen=True):
     at: Annotated[Literal["tip"] | tuple[Section, Fraction], Meta(description=_AT)] | None = None
     force: (
         Annotated[
-            tuple[ForceComponent, ForceComponent],
-            Meta(description=f"a force's [F_x, F_z], each in [-{MAX_FORCE:g}, {MAX_FORCE:g}] [N]"),
+            tuple[ForceComponent, ForceComponent] | ForceScheduleTable,
+            Meta(
+                description=f"a force's [F_x, F_z], each in [-{MAX_FORCE:g}, {MAX_FORCE:g}] [N], or its "
+                "schedule {x = [segments], z = [segments]}"
+            ),
         ]
         | None
     ) = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.force, ForceScheduleTable):  # peaks and overlaps, named in the file's terms
+            check_force_schedule((self.force.x, self.force.z))
         needs = ("mass",) if self.kind == "payload" else ("force",)
         takes = needs if self.kind == "payload" else ("at", "force")
         for name in ("mass", "at", "force"):
@@ -123,7 +144,11 @@ def world_params(
             raise ctx.error(("loads", i), f"more than {layout.MAX_LOADS} force entries",
                             f"at most {layout.MAX_LOADS} entries with kind = 'force'")  # fmt: skip
         assert entry.force is not None
-        forces.append(PointForce(at=entry.at or "tip", force=entry.force))  # type: ignore[arg-type]
+        at = entry.at or "tip"
+        if isinstance(entry.force, ForceScheduleTable):
+            forces.append(PointForce(at=at, schedule=(entry.force.x, entry.force.z)))  # type: ignore[arg-type]
+        else:
+            forces.append(PointForce(at=at, force=entry.force))  # type: ignore[arg-type]
     if payload > MAX_PAYLOAD:
         raise ctx.error(("loads",), f"params.payload and the payload entries sum to {payload} kg",
                         f"a total tip payload in [0, {MAX_PAYLOAD:g}] kg")  # fmt: skip

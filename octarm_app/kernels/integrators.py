@@ -10,7 +10,7 @@ shape check brings in Numba's error-message formatting: seconds of compile
 for a kernel that never raises.
 
 The state is y = [q, q'] (12 entries). The inputs tau(t) come from a schedule
-table (`octarm_app.core.schedule.Schedule.table`), evaluated by `tau_at`, so a
+table (`octarm_app.core.schedule.Schedule.table`), evaluated by `inputs.inputs_at`, so a
 whole trajectory runs without returning to Python. Each loop stops at the
 first sample where the state fails `state_status` and reports why.
 
@@ -31,20 +31,8 @@ import numpy as np
 
 from ._jit import inlined_kernel, kernel
 from .arm import forward_dynamics_into
+from .inputs import inputs_at, tau_at
 from .layout import (
-    COL_AMPLITUDE,
-    COL_CHANNEL,
-    COL_END,
-    COL_END_VALUE,
-    COL_FREQUENCY,
-    COL_KIND,
-    COL_PHASE,
-    COL_RISE,
-    COL_START,
-    COL_VALUE,
-    KIND_RAMP,
-    KIND_SINE,
-    KIND_SMOOTH_PULSE,
     N_DOF,
     N_STATE,
     P_MIN_LENGTH,
@@ -55,34 +43,6 @@ from .layout import (
     STATUS_STEP_BUDGET,
     STATUS_STEP_COLLAPSE,
 )
-
-
-@kernel
-def tau_at(t, table, tau, left):
-    """Fill tau (6) with the inputs at time t [s]: each segment acts on [start, end).
-
-    With ``left`` the limit from the left is taken instead (windows (start, end]):
-    the input that a step ending at t has seen, which its last stage must use.
-    """
-    for j in range(N_DOF):
-        tau[j] = 0.0
-    for r in range(table.shape[0]):
-        start = table[r, COL_START]
-        end = table[r, COL_END]
-        if (t <= start or t > end) if left else (t < start or t >= end):
-            continue
-        kind = int(table[r, COL_KIND])
-        value = table[r, COL_VALUE]
-        if kind == KIND_RAMP:
-            value += (table[r, COL_END_VALUE] - value) * (t - start) / (end - start)
-        elif kind == KIND_SINE:
-            phase = 2.0 * math.pi * table[r, COL_FREQUENCY] * (t - start) + table[r, COL_PHASE]
-            value += table[r, COL_AMPLITUDE] * math.sin(phase)
-        elif kind == KIND_SMOOTH_PULSE:
-            rise = table[r, COL_RISE]
-            x = min((t - start) / rise, (end - t) / rise, 1.0) if rise > 0.0 else 1.0
-            value *= x * x * (3.0 - 2.0 * x)
-        tau[int(table[r, COL_CHANNEL])] += value
 
 
 @kernel
@@ -101,9 +61,11 @@ def state_status(y, pvec):
 def state_rate(t, y, pvec, table, left, tau, ydot, M, bias, G, rhs):
     """y' = [q', q''] at time t (inputs from the left if ``left``); False if M is not positive definite.
 
-    tau (6), M (6, 6), bias (6: the bias forces h(q, q')), G (6) and rhs (6): scratch.
+    The inputs come from `inputs.inputs_at`, which also writes the point forces in effect at t into
+    pvec's load rows (a schedule can drive them). tau (6), M (6, 6), bias (6: the bias forces
+    h(q, q')), G (6) and rhs (6): scratch.
     """
-    tau_at(t, table, tau, left)
+    inputs_at(t, table, tau, left, pvec)
     for j in range(N_DOF):
         ydot[j] = y[N_DOF + j]
     return forward_dynamics_into(y[:N_DOF], y[N_DOF:], tau, pvec, ydot[N_DOF:], M, bias, G, rhs)

@@ -35,9 +35,11 @@ P_MIN_LENGTH = 26  # smallest admissible section length [m]
 # The arm's world (docs/world.md): a tip payload, point forces, obstacles and their contact model.
 P_PAYLOAD = 27  # tip point mass m_p [kg]
 P_N_LOADS = 28  # point forces in use (0 .. MAX_LOADS)
-P_LOADS = 29  # MAX_LOADS rows of LOAD_SIZE: section (0-based, as a float), u in [0, 1], F_x, F_z [N]
+P_LOADS = 29  # MAX_LOADS rows of LOAD_SIZE: section (0-based, as a float), u in [0, 1], force, constant part
 MAX_LOADS = 4
-LOAD_SIZE = 4
+LOAD_FORCE = 2  # offset in a load row: (F_x, F_z) [N] in effect (what the kernels apply)
+LOAD_CONSTANT = 4  # offset in a load row: (F_x, F_z) [N], its constant part (`kernels.inputs.inputs_at`)
+LOAD_SIZE = 6
 P_N_OBSTACLES = P_LOADS + MAX_LOADS * LOAD_SIZE  # obstacles in use (0 .. MAX_OBSTACLES)
 P_OBSTACLES = P_N_OBSTACLES + 1  # MAX_OBSTACLES rows of OBSTACLE_SIZE (OBSTACLE_* below)
 MAX_OBSTACLES = 8
@@ -79,6 +81,7 @@ METHODS: tuple[str, ...] = get_args(Method)
 COL_CHANNEL, COL_KIND, COL_START, COL_END = 0, 1, 2, 3
 COL_VALUE, COL_END_VALUE, COL_AMPLITUDE, COL_FREQUENCY, COL_PHASE, COL_RISE = 4, 5, 6, 7, 8, 9
 N_COLS = 10
+LOAD_CHANNEL = N_DOF  # channel LOAD_CHANNEL + 2 r + c of a row drives component c (x, z) of point force r
 KIND_CONSTANT, KIND_RAMP, KIND_SINE, KIND_SMOOTH_PULSE = 0, 1, 2, 3
 
 # A recorded sample: t, q (6), q' (6), tau (6), tip x, tip z, tip heading, kinetic, potential energy.

@@ -15,7 +15,9 @@ module adds the generalized forces of
   and the regularized Coulomb friction f_t = -mu f_n tanh(v_t / v_s) along
   the surface, applied as J^T (f_n n + f_t t).
 
-Every constant force has the potential -F . p(q), and the elastic part of the
+A point force is its constant part plus, optionally, schedule segments
+(`inputs.inputs_at` writes the sum into the load's row at each right-hand
+side). Every constant force has the potential -F . p(q), and the elastic part of the
 contact force the potential k_c delta^2 / 2 (`world_potential`): with no
 contact damping and no friction the total energy is conserved.
 """
@@ -26,8 +28,11 @@ import numpy as np
 
 from ._jit import kernel
 from .geometry import _local_point, arc_functions_cs
+from .inputs import inputs_at
 from .layout import (
     CONTACT_SUMMARY_SIZE,
+    LOAD_CONSTANT,
+    LOAD_FORCE,
     LOAD_SIZE,
     N_DOF,
     OBSTACLE_DISC,
@@ -249,7 +254,7 @@ def world_force(q, qd, pvec, out):
         for r in range(n_loads):
             row = P_LOADS + r * LOAD_SIZE
             point_jacobian(q, int(pvec[row]), pvec[row + 1], J)
-            _add_force(J, pvec[row + 2], pvec[row + 3], out)
+            _add_force(J, pvec[row + LOAD_FORCE], pvec[row + LOAD_FORCE + 1], out)
     if pvec[P_N_OBSTACLES] > 0.0:
         summary = np.empty((0, CONTACT_SUMMARY_SIZE))
         world_contacts(q, qd, pvec, out, summary)
@@ -285,7 +290,7 @@ def load_forces(q, pvec, out):
     for r in range(int(pvec[P_N_LOADS])):
         row = P_LOADS + r * LOAD_SIZE
         point_jacobian(q, int(pvec[row]), pvec[row + 1], J)
-        _add_force(J, pvec[row + 2], pvec[row + 3], out)
+        _add_force(J, pvec[row + LOAD_FORCE], pvec[row + LOAD_FORCE + 1], out)
 
 
 @kernel
@@ -306,14 +311,15 @@ def load_stiffness(q, pvec, out, dQ):
 
 @kernel
 def world_potential(q, pvec):
-    """Potential energy [J] of the constant point forces (-F . p) and of the contact springs
-    (k_c delta^2 / 2 at each point in contact)."""
+    """Potential energy [J] of the point forces' constant parts (-F . p) and of the contact springs
+    (k_c delta^2 / 2 at each point in contact). A scheduled force's work is an input's, like a torque's
+    (`scheduled_load_power`), not a potential."""
     potential = 0.0
     J = np.empty((2, N_DOF))
     for r in range(int(pvec[P_N_LOADS])):
         row = P_LOADS + r * LOAD_SIZE
         x, z = point_jacobian(q, int(pvec[row]), pvec[row + 1], J)
-        potential -= pvec[row + 2] * x + pvec[row + 3] * z
+        potential -= pvec[row + LOAD_CONSTANT] * x + pvec[row + LOAD_CONSTANT + 1] * z
     n_obstacles = int(pvec[P_N_OBSTACLES])
     if n_obstacles == 0:
         return potential
@@ -358,8 +364,8 @@ def world_outputs(qs, qds, pvec, out):
     scratch = np.empty(N_DOF)
     for n in range(qs.shape[0]):
         for r in range(n_loads):
-            out[n, 2 * r] = pvec[P_LOADS + r * LOAD_SIZE + 2]
-            out[n, 2 * r + 1] = pvec[P_LOADS + r * LOAD_SIZE + 3]
+            out[n, 2 * r] = pvec[P_LOADS + r * LOAD_SIZE + LOAD_FORCE]
+            out[n, 2 * r + 1] = pvec[P_LOADS + r * LOAD_SIZE + LOAD_FORCE + 1]
         if n_obstacles == 0:
             continue
         world_contacts(qs[n], qds[n], pvec, scratch, summary)
@@ -368,3 +374,37 @@ def world_outputs(qs, qds, pvec, out):
             out[n, col] = summary[o, 0]
             out[n, col + 1] = summary[o, 1]
             out[n, col + 2] = summary[o, 2]
+
+
+@kernel
+def load_forces_at(ts, pvec, table, out):
+    """out (n, 2 n_loads): each point force (F_x, F_z) [N] in effect at the times ts [s], its constant
+    part plus the schedule table's segments (`inputs.inputs_at`); pvec is not written."""
+    p = pvec.copy()
+    tau = np.empty(N_DOF)
+    for n in range(ts.shape[0]):
+        inputs_at(ts[n], table, tau, bool(False), p)
+        for r in range(int(p[P_N_LOADS])):
+            out[n, 2 * r] = p[P_LOADS + r * LOAD_SIZE + LOAD_FORCE]
+            out[n, 2 * r + 1] = p[P_LOADS + r * LOAD_SIZE + LOAD_FORCE + 1]
+
+
+@kernel
+def scheduled_load_power(ts, qs, qds, pvec, table, out):
+    """out[n] = sum over the point forces of (F(t_n) - F_const) . v_n [W]: the power of their scheduled
+    parts at each sample (ts, qs, qds), which `world_potential` leaves out; pvec is not written."""
+    p = pvec.copy()
+    tau = np.empty(N_DOF)
+    J = np.empty((2, N_DOF))
+    for n in range(ts.shape[0]):
+        inputs_at(ts[n], table, tau, bool(False), p)
+        power = 0.0
+        for r in range(int(p[P_N_LOADS])):
+            row = P_LOADS + r * LOAD_SIZE
+            point_jacobian(qs[n], int(p[row]), p[row + 1], J)
+            for c in range(2):
+                speed = 0.0
+                for j in range(N_DOF):
+                    speed += J[c, j] * qds[n, j]
+                power += (p[row + LOAD_FORCE + c] - p[row + LOAD_CONSTANT + c]) * speed
+        out[n] = power

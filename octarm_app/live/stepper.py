@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.control import held_torque_table
+from ..core.loads import scheduled_inputs
 from ..core.model import tip_pose
 from ..core.schedule import Schedule, constant_table
 from ..core.trajectory import describe_status
@@ -70,7 +71,7 @@ class Stepper:
         self._out_y = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_STATE))
         self._out_tau = np.empty((MAX_STEPS_PER_TICK + 1, 6))
         self._out_ctrl = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_CONTROL_COLUMNS))
-        self._held, self._held_view = held_torque_table()
+        self._held = (None, *held_torque_table())  # (loads, table, read-only view): `_held_table`
         self._stats = np.zeros(3, dtype=np.int64)
         self._last = np.empty(layout.N_STATE + 1)  # [t, y] of the integrator's last accepted step
         self._inputs_cache: tuple = (None, None, None)  # (key, schedule table, breakpoints)
@@ -117,7 +118,7 @@ class Stepper:
             written, status = kc.controlled_advance(
                 kc.METHOD_DP54, state.y, grid, state.pvec, control.cvec, control.cstate, LIVE_RTOL,
                 LIVE_ATOL, state.step_size, h_min, tick_step_budget(n), out_y, out_tau, out_ctrl,
-                self._stats, self._last, self._held, self._held_view,
+                self._stats, self._last, *self._held_table(state),
             )  # fmt: skip
         elapsed = time.perf_counter() - started
         if not control.driving or control.python_on:
@@ -198,7 +199,8 @@ class Stepper:
                 break
             j1 = min(n, j0 + every - step % every)
             got, status = advance(
-                out_y[j0].copy(), grid[j0 : j1 + 1], _NO_BREAKS, state.pvec, constant_table(tau),
+                out_y[j0].copy(), grid[j0 : j1 + 1], _NO_BREAKS, state.pvec,
+                scheduled_inputs(constant_table(tau), _NO_BREAKS, state.params.loads)[0],
                 LIVE_RTOL, LIVE_ATOL, step_io, h_min, budget - total[0] - total[1], out_y[j0:],
                 out_tau[j0:], self._stats, self._last,
             )  # fmt: skip
@@ -242,13 +244,21 @@ class Stepper:
             "Manual mode: the torque sliders hold its last torque."
         )
 
+    def _held_table(self, state: LiveState) -> tuple[np.ndarray, np.ndarray]:
+        """The closed loop's held-torque scratch table and its view, with the scheduled point forces' rows."""
+        if self._held[0] != state.params.loads:
+            self._held = (state.params.loads, *held_torque_table(state.params.loads))
+        return self._held[1], self._held[2]
+
     def _input_table(self, state: LiveState) -> tuple[np.ndarray, np.ndarray]:
         """The schedule table the kernel evaluates, and its breakpoints (kept until the inputs change)."""
-        key = (state.input_source, state.preset_seq, state.tau_sliders.tobytes())
+        key = (state.input_source, state.preset_seq, state.tau_sliders.tobytes(), state.params.loads)
         if self._inputs_cache[0] != key:
             if state.input_source == "schedule":
                 schedule = state.preset.schedule
             else:
                 schedule = Schedule.constant(state.tau_sliders)
-            self._inputs_cache = (key, schedule.table, schedule.breakpoints())
+            # Scheduled point forces follow the simulated time whatever drives the torques.
+            table, breaks = scheduled_inputs(schedule.table, schedule.breakpoints(), state.params.loads)
+            self._inputs_cache = (key, table, breaks)
         return self._inputs_cache[1], self._inputs_cache[2]

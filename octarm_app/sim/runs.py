@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..core.control import Controller, control_vector, held_torque_table, new_state
+from ..core.loads import PointForce, scheduled_inputs
 from ..core.model import vector6
 from ..core.params import ArmParams
 from ..core.schedule import constant_table
@@ -122,27 +123,29 @@ def _run_implicit(y0, t_grid, table, breaks, pvec, rtol, atol, max_steps, progre
 
 
 def run_callable(
-    method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, progress: Progress, every: int = 1
-) -> RunResult:
+    method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, progress: Progress, every: int = 1,
+    loads: tuple[PointForce, ...] = (),
+) -> RunResult:  # fmt: skip
     """A run driven by ``schedule(t, q, qd) -> (6,)``, sampled every ``every`` output intervals and held.
 
     Each control period (``every`` intervals of the grid; the last one may be
     shorter) is a run of its own: one kernel call (`run_schedule` over its
     samples, its first step a thousandth of the period), so the callable costs
     one call per period and ``progress`` follows every period at no cost to
-    the results.
+    the results. Scheduled point forces (``loads``) follow their schedule within each period.
     """
     n = t_grid.shape[0]
     out_y, out_tau, stats = _outputs(n)
-    no_breaks = np.empty(0)
+    _, load_breaks = scheduled_inputs(constant_table(np.zeros(6)), np.empty(0), loads, float(t_grid[-1]))
     out_y[0] = y0
     for a in range(0, n - 1, every):
         b = min(a + every, n - 1)
         y = out_y[a].copy()
         tau_held = vector6(f"tau({t_grid[a]:.6g} s)", schedule(t_grid[a], y[:6].copy(), y[6:].copy()))
-        table = constant_table(tau_held)  # = Schedule.constant(tau_held).table
+        table, _ = scheduled_inputs(constant_table(tau_held), load_breaks, loads)  # Schedule.constant's
+        breaks = load_breaks[(load_breaks > t_grid[a]) & (load_breaks < t_grid[b])]
         got, status, piece_y, piece_tau, piece_stats = run_schedule(
-            method, y, t_grid[a : b + 1], table, no_breaks, pvec, rtol, atol, max_steps, None
+            method, y, t_grid[a : b + 1], table, breaks, pvec, rtol, atol, max_steps, None
         )
         out_y[a : a + got] = piece_y[:got]
         out_tau[a : a + got] = piece_tau[:got]
@@ -185,7 +188,7 @@ def run_controlled(
     step_io = np.array([min(ki.first_step(t_grid[0], t_grid[-1]), t_grid[1] - t_grid[0])])
     h_min = ki.min_step(t_grid[-1])
     code = kc.METHOD_RK4 if method == "rk4" else kc.METHOD_DP54
-    held, held_view = held_torque_table()
+    held, held_view = held_torque_table(params.loads)
     out_y[0] = y0
     written, status = 1, layout.STATUS_OK
     chunks = _chunks(n, progress)

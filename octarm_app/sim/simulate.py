@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..core.control import Controller
+from ..core.loads import scheduled_inputs
 from ..core.model import check_configuration, vector6
 from ..core.params import ArmParams
 from ..core.preset import Preset
@@ -186,14 +187,18 @@ def simulate(
     pvec = params.to_vector()
     if isinstance(schedule, Schedule):
         info["schedule"] = schedule.to_dict()
-        table, breaks = schedule.table, schedule.breakpoints(t_grid[-1])
+        table, breaks = scheduled_inputs(
+            schedule.table, schedule.breakpoints(t_grid[-1]), params.loads, float(t_grid[-1])
+        )
         result = run_schedule(method, y0, t_grid, table, breaks, pvec, rtol, atol, max_steps, progress)
     else:
         info["schedule"] = {"callable": getattr(schedule, "__qualname__", repr(schedule))}
         info["input_hold"] = "zero-order"
         every = control_samples(control_period, dt)
         info["control_period"] = every * dt
-        result = run_callable(method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, progress, every)
+        result = run_callable(
+            method, y0, t_grid, schedule, pvec, rtol, atol, max_steps, progress, every, params.loads
+        )
     written, status, out_y, out_tau, stats = result
     info.update(steps=int(stats[0]), rejected_steps=int(stats[1]), rhs_evaluations=int(stats[2]))
     return finish(params, info, t_grid, written, status, out_y, out_tau)

@@ -91,6 +91,9 @@ def fast_inputs(plan: Plan, values: np.ndarray):
             pvecs[:, target.slot] = values[:, j]
             if target.slot == layout.P_MASS and plan.derived_section_masses:  # as ArmParams._pack
                 pvecs[:, layout.P_SECTION_MASS : layout.P_SECTION_MASS + 3] = (values[:, j] / 3.0)[:, None]
+            load, offset = divmod(target.slot - layout.P_LOADS, layout.LOAD_SIZE)
+            if 0 <= load < layout.MAX_LOADS and offset >= layout.LOAD_CONSTANT:  # in effect, as to_vector
+                pvecs[:, target.slot - layout.LOAD_CONSTANT + layout.LOAD_FORCE] = values[:, j]
         elif target.kind == "state":
             y0s[:, target.slot] = values[:, j]
         else:

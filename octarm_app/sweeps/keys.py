@@ -189,8 +189,8 @@ def _world_target(raw: dict, path: KeyPath) -> Target:
         return Target("param", layout.P_PAYLOAD) if alone else Target("generic")
     if head == "loads" and entry.get("kind") == "force" and isinstance(index, int):
         row = layout.P_LOADS + layout.LOAD_SIZE * sum(e.get("kind") == "force" for e in entries[:i])
-        if name == "force":
-            return Target("param", row + 2 + index)
+        if name == "force":  # its constant part: `kernels.inputs.inputs_at` puts it in effect
+            return Target("param", row + layout.LOAD_CONSTANT + index)
         if name == "at" and index == 1:
             return Target("param", row + 1)
     if head == "obstacles":

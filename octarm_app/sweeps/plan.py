@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..core.loads import scheduled_inputs
 from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..core.trajectory import Trajectory, describe_status
@@ -117,6 +118,9 @@ class Plan:
             and set(base_raw) <= FAST_TABLES
             and all(k.target.kind != "generic" for k in keys)
         )
+        table, breaks = scheduled_inputs(
+            base.schedule.table, base.schedule.breakpoints(base.t_end), base.params.loads, base.t_end
+        )
         return cls(
             keys=keys,
             fast=fast,
@@ -127,8 +131,8 @@ class Plan:
             stride_s=stride_s,
             y0=np.concatenate([base.q0, base.qd0]),
             pvec=base.params.to_vector(),
-            table=np.array(base.schedule.table),
-            breaks=base.schedule.breakpoints(base.t_end),
+            table=np.array(table),
+            breaks=breaks,
             t_end=base.t_end,
             dt=base.dt,
             params=base.params,
