@@ -12,7 +12,7 @@ forces read them where they always do.
 
 import math
 
-from ._jit import kernel
+from ._jit import inlined_kernel, kernel
 from .layout import (
     COL_AMPLITUDE,
     COL_CHANNEL,
@@ -37,7 +37,7 @@ from .layout import (
 )
 
 
-@kernel
+@inlined_kernel
 def segment_active(table, r, t, left):
     """True if row r's window holds t: [start, end), or (start, end] with ``left``."""
     start = table[r, COL_START]
@@ -45,7 +45,7 @@ def segment_active(table, r, t, left):
     return (start < t <= end) if left else (start <= t < end)
 
 
-@kernel
+@inlined_kernel
 def segment_value(table, r, t):
     """The value of row r's segment at time t [s] (t inside its window)."""
     start = table[r, COL_START]
@@ -80,7 +80,7 @@ def tau_at(t, table, tau, left):
             tau[channel] += segment_value(table, r, t)
 
 
-@kernel
+@inlined_kernel
 def inputs_at(t, table, tau, left, pvec):
     """`tau_at`, and each point force of ``pvec`` set to its value at t: constant part plus segments [N]."""
     for j in range(N_DOF):
