@@ -6,7 +6,8 @@
 
 Two tables, printed as plain text to stdout (progress goes to stderr):
 
-1. The real engine thread at 1x, at the default preset and at the costliest
+1. The real engine thread at 1x (and the corner once more at 4x: paced at 1x an
+   engine cannot show more than 1.0x), at the default preset and at the costliest
    corner of the declared input box (benchmarks/live/engine_cpu.py), with
    DP5(4) only, Rodas4 only, and the engine's own choice between them
    (`octarm_app.live.integrator_choice`): the real-time factor achieved (until
@@ -35,8 +36,9 @@ MODES = ("adaptive", "implicit", None)  # DP5(4) only, Rodas4 only, the engine's
 MODE_NAMES = {"adaptive": "DP5(4) only", "implicit": "Rodas4 only", None: "engine's choice"}
 
 
-def live_run(corner: bool, mode: str | None, seconds: float) -> dict:
-    """The engine thread at 1x for ``seconds`` of wall time, or until it pauses itself (the corner)."""
+def live_run(corner: bool, mode: str | None, seconds: float, speed: float = 1.0) -> dict:
+    """The engine thread at ``speed`` x real time for ``seconds`` of wall time, or until it pauses itself
+    (the corner). Polled every 2 ms: the wall time after a stop is counted until it is seen."""
     from octarm_app.live import engine as eng
     from octarm_app.live import integrator_choice
 
@@ -45,11 +47,13 @@ def live_run(corner: bool, mode: str | None, seconds: float) -> dict:
         with running_engine() as engine:
             if corner:
                 post_all(engine, *corner_commands(engine))
+            if speed != 1.0:
+                post_all(engine, eng.SetSpeed(speed))
             post_all(engine, eng.Play())
             s0, cpu0, w0 = engine.snapshot(), thread_cpu(ENGINE_THREAD), time.monotonic()
             s1, cpu1, w1 = s0, cpu0, w0
             while w1 - w0 < seconds:
-                time.sleep(0.02)
+                time.sleep(0.002)
                 s1, cpu1, w1 = engine.snapshot(), thread_cpu(ENGINE_THREAD), time.monotonic()
                 if s1.failure is not None:
                     break
@@ -83,9 +87,22 @@ def engine_table(seconds: float, repeats: int) -> str:
                 f"{last['sim']:.2f}", f"{last['steps']['adaptive']:,} / {last['steps']['implicit']:,}",
                 ratio(med, base),
             ])  # fmt: skip
-    headers = ["run (1x)", "achieved RTF", "spread", "CPU per sim s", "spread [ms]", "sim s (last)",
-               "steps DP5(4) / Rodas4 (last)", "CPU vs DP5(4)"]  # fmt: skip
-    title = f"1. Live engine thread at 1x ({seconds:g} s wall per run, {repeats} runs)"
+    # Paced at 1x the engine cannot exceed 1.0x: the same corner at 4x shows how far above it is.
+    log(f"  worst corner of the box, engine's choice at 4x: {repeats} x {seconds:g} s")
+    runs = [live_run(True, None, seconds, speed=4.0) for _ in range(repeats)]
+    rtf = [r["sim"] / r["wall"] for r in runs]
+    per = [r["cpu"] / r["sim"] for r in runs]
+    last = runs[-1]
+    rows.append([
+        "worst corner of the box, engine's choice, paced at 4x" + (" (stopped)" if last["stopped"] else ""),
+        f"{statistics.median(rtf):.3f}x", f"{min(rtf):.3f}-{max(rtf):.3f}x",
+        f"{statistics.median(per) * 1e3:.1f} ms", f"{min(per) * 1e3:.1f}-{max(per) * 1e3:.1f}",
+        f"{last['sim']:.2f}", f"{last['steps']['adaptive']:,} / {last['steps']['implicit']:,}",
+        ratio(statistics.median(per), base),
+    ])  # fmt: skip
+    headers = ["run (1x unless said)", "achieved RTF", "spread", "CPU per sim s", "spread [ms]",
+               "sim s (last)", "steps DP5(4) / Rodas4 (last)", "CPU vs DP5(4)"]  # fmt: skip
+    title = f"1. Live engine thread ({seconds:g} s wall per run, {repeats} runs)"
     return text_table(headers, rows, title)
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from numba.core import event
 
 from ..core.checks import diagnostics_at
+from ..core.loads import PointForce
 from ..core.model import backbone, section_samples
 from ..core.params import ArmParams
 from ..core.preset import Preset
@@ -99,17 +100,22 @@ def warm_up_implicit() -> None:
         IMPLICIT_COMPILING.clear()
 
 
+# The readouts' checks of an arm with a point force run the forces' complex-step stiffness too.
+_WITH_A_FORCE = (PointForce(at=(2, 0.5), force=(0.0, -0.1)),)
+
+
 def _diagnostics_of(engine: SimEngine) -> None:
     state = engine._state
     qd = np.where(state.y[6:] == 0.0, 0.1, state.y[6:])  # q' != 0: the skew check's complex-step kernels too
-    diagnostics_at(state.y[:6], qd, state.params)
+    diagnostics_at(state.y[:6], qd, state.params.replace(loads=_WITH_A_FORCE))
 
 
 def warm_up_diagnostics() -> None:
     """Compile (or load) the readouts' checks (det M, the skew residual); the engine skips them while
     `DIAGNOSTICS_COMPILING` is set and computes them again when this ends."""
     try:
-        diagnostics_at(np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]), np.full(6, 0.1), ArmParams())
+        q = np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0])
+        diagnostics_at(q, np.full(6, 0.1), ArmParams(loads=_WITH_A_FORCE))
     finally:
         DIAGNOSTICS_COMPILING.clear()
 
