@@ -89,6 +89,10 @@ class Trajectory:
         `kernels.layout.CONTROL_COLUMNS`: tip target x, z [m], the reference
         q_r [m, 1/m], the tip's distance to the target [m], and 1.0 where the
         torque saturated / the target was out of reach. None for open-loop runs.
+    world : (names, numpy.ndarray of shape (n, len(names))), optional
+        The world's CSV columns (`io.trajectory_csv.world_columns_of`: point forces, contact, the
+        pull) computed row by row when the samples were taken (the browser app, whose world
+        changes during a run). None (default): computed from ``params`` when written.
     """
 
     t: np.ndarray
@@ -99,6 +103,7 @@ class Trajectory:
     info: dict = field(default_factory=dict)
     outputs: np.ndarray | None = field(default=None, repr=False)
     control: np.ndarray | None = field(default=None, repr=False)
+    world: tuple[tuple[str, ...], np.ndarray] | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return self.t.shape[0]

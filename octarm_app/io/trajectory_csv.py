@@ -59,17 +59,27 @@ _READ_BLOCK = 1 << 20  # [bytes] read at a time when verifying
 _ROW_FORMATS = {len(c): ",".join(["%.17g"] * len(c)) + "\n" for c in (COLUMNS, CONTROLLED_COLUMNS)}
 
 
-def world_columns(params) -> tuple[tuple[str, str], ...]:
-    """(name, unit) of the columns a run in ``params``' world appends (`kernels.world.world_outputs`):
+PULL_COLUMNS = (("pull_fx", "N"), ("pull_fz", "N"))  # the live app's pull: its force on the arm
+
+
+def world_columns_of(loads: int, obstacles: int, pull: bool = False) -> tuple[tuple[str, str], ...]:
+    """(name, unit) of the world's columns for ``loads`` point forces and ``obstacles`` obstacles:
     ``load{r}_fx``, ``load{r}_fz`` [N] per point force, then ``contact{o}_fx``, ``contact{o}_fz`` [N]
-    (the obstacle's force on the arm) and ``contact{o}_points`` (points in contact) per obstacle."""
-    loads = [(f"load{r}_{axis}", "N") for r in range(1, len(params.loads) + 1) for axis in ("fx", "fz")]
+    (the obstacle's force on the arm) and ``contact{o}_points`` (points in contact) per obstacle, then
+    with ``pull`` the live app's `PULL_COLUMNS`."""
+    load_columns = [(f"load{r}_{axis}", "N") for r in range(1, loads + 1) for axis in ("fx", "fz")]
     contacts = [
         (f"contact{o}_{what}", unit)
-        for o in range(1, len(params.obstacles) + 1)
+        for o in range(1, obstacles + 1)
         for what, unit in (("fx", "N"), ("fz", "N"), ("points", "1"))
     ]
-    return tuple(loads + contacts)
+    return tuple(load_columns + contacts) + (PULL_COLUMNS if pull else ())
+
+
+def world_columns(params) -> tuple[tuple[str, str], ...]:
+    """(name, unit) of the columns a run in ``params``' world appends (`kernels.world.world_outputs`):
+    `world_columns_of` its point forces and obstacles."""
+    return world_columns_of(len(params.loads), len(params.obstacles))
 
 
 def unit_of(column: str) -> str:
@@ -166,14 +176,22 @@ def _arrays(traj: Trajectory) -> tuple[np.ndarray, ...]:
     return out if traj.control is None else out + (traj.control,)
 
 
+def _world_names(traj: Trajectory) -> tuple[str, ...]:
+    if traj.world is not None:  # computed row by row when the samples were taken (the live app)
+        return traj.world[0]
+    return tuple(name for name, _ in world_columns(traj.params))
+
+
 def trajectory_columns(traj: Trajectory) -> tuple[str, ...]:
     """The CSV columns of a trajectory: `CONTROLLED_COLUMNS` for a closed-loop run, else `COLUMNS`;
-    then the `world_columns` of its loads and obstacles."""
+    then its world's: ``traj.world``'s names, or the `world_columns` of its loads and obstacles."""
     base = COLUMNS if traj.control is None else CONTROLLED_COLUMNS
-    return base + tuple(name for name, _ in world_columns(traj.params))
+    return base + _world_names(traj)
 
 
 def _world_block(traj: Trajectory, a: int, b: int) -> np.ndarray | None:
+    if traj.world is not None:
+        return traj.world[1][a:b] if traj.world[0] else None
     width = len(world_columns(traj.params))
     if width == 0:
         return None
@@ -235,11 +253,12 @@ def run_metadata(
         "params": params.to_dict() if isinstance(params, ArmParams) else dict(params),
         "q0": None if q0 is None else np.asarray(q0, dtype=float).tolist(),
         "qd0": None if qd0 is None else np.asarray(qd0, dtype=float).tolist(),
-        "integrator": {k: v for k, v in info.items() if k != "schedule"},
+        "integrator": {k: v for k, v in info.items() if k not in ("schedule", "world_columns")},
         "schedule": info.get("schedule"),
         "samples": int(csv_rows),
         "controller": info.get("controller"),
         "columns": [{"name": c, "unit": unit_of(c)} for c in columns],
+        "world_columns": info.get("world_columns"),  # the live app's: how its world's columns are filled
         "csv": {"file": str(csv_name), "rows": int(csv_rows), "sha256": str(csv_sha256)},
     }
 

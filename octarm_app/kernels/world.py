@@ -368,3 +368,18 @@ def world_outputs(qs, qds, pvec, out):
             out[n, col] = summary[o, 0]
             out[n, col + 1] = summary[o, 1]
             out[n, col + 2] = summary[o, 2]
+
+
+@kernel
+def pull_outputs(qs, pvec, out):
+    """Per sample (qs: (n, 6)): the pull's force on the arm (F_x, F_z) [N] (`pull_force`), 0 where no
+    pull acts (``pvec[P_PULL] == 0``); out (n, 2)."""
+    J = np.empty((2, N_DOF))
+    for n in range(qs.shape[0]):
+        if pvec[P_PULL] == 0.0:
+            out[n, 0] = 0.0
+            out[n, 1] = 0.0
+        else:
+            fx, fz, _, _ = pull_force(qs[n], pvec, J)
+            out[n, 0] = fx
+            out[n, 1] = fz

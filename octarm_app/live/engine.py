@@ -240,9 +240,9 @@ class SimEngine:
             return self._state.recorder.latest(n)
 
     def trajectory(self) -> Trajectory:
-        """Everything recorded since the last reset (bounded by the recorder's capacity)."""
-        with self._lock:
-            return recorded_trajectory(self._state)
+        """Everything recorded since the last reset (bounded by the recorder's capacity), with the
+        world's columns of every row (`live.world_export`), computed outside the lock."""
+        return recorded_trajectory(self._state, self._lock)
 
     def export(self) -> tuple[Export, Iterator[np.ndarray]]:
         """The recording as an `Export` and an iterator of row chunks, for downloads (`live.export`).

@@ -1,12 +1,15 @@
 """What a live recording hands out: the sidecar's facts, a `Trajectory`, and row chunks for downloads.
 
-Only the bounds and the metadata are read under the engine's lock at once;
-`export_rows` copies `EXPORT_CHUNK_ROWS` rows at a time, each under the lock
-for about a millisecond, so physics never waits for a download.
+Only the bounds, the metadata and copies of the parameter and pull logs are
+read under the engine's lock at once; `export_rows` copies `EXPORT_CHUNK_ROWS`
+rows at a time, each under the lock for about a millisecond, so physics never
+waits for a download. The world's columns (`live.world_export`) are computed
+from each chunk after the lock is released.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -20,6 +23,7 @@ from ..kernels.layout import SAMPLE_T
 from .inputs import describe
 from .state import PHYSICS_DT, RECORD_EVERY, LiveState
 from .stepper import LIVE_ATOL, LIVE_RTOL
+from .world_export import WorldHistory, world_history
 
 EXPORT_CHUNK_ROWS = 2_000  # rows per chunk of `export_rows`: ~20 ms of formatting holding the GIL
 
@@ -31,7 +35,7 @@ class Export:
     params: ArmParams  # in effect at the first row kept
     info: dict
     rows: int  # rows the export will yield unless the recording is reset meanwhile
-    columns: tuple[str, ...] = COLUMNS  # of each row: CONTROLLED_COLUMNS once a controller ran
+    columns: tuple[str, ...] = COLUMNS  # of each row: CONTROLLED_COLUMNS once a controller ran, then the world's
 
 
 def session_info(state: LiveState) -> dict:
@@ -69,11 +73,30 @@ def _controller_now(state: LiveState) -> dict | None:
     return None if control.controller is None else control.controller.to_dict()
 
 
-def recorded_trajectory(state: LiveState) -> Trajectory:
-    """Everything recorded since the last reset; call with the engine's lock held."""
-    rows = state.recorder.latest()
-    params = state.param_log.at(rows[0, SAMPLE_T]) if rows.shape[0] else state.params
-    return state.recorder.to_trajectory(params, session_info(state), rows, controlled=state.control.ever)
+def _history(state: LiveState, t_first: float, t_last: float) -> tuple:
+    """What `world_history` needs of the rows from t_first to t_last [s]; call with the lock held."""
+    return state.param_log.copy(), state.pull_log.copy(), t_first, t_last
+
+
+def _with_world(info: dict, history: WorldHistory) -> dict:
+    return {**info, "world_columns": history.describe()}
+
+
+def recorded_trajectory(state: LiveState, lock: threading.RLock) -> Trajectory:
+    """Everything recorded since the last reset, with its world's columns (computed outside the lock)."""
+    with lock:
+        rows = state.recorder.latest()
+        params = state.param_log.at(rows[0, SAMPLE_T]) if rows.shape[0] else state.params
+        info, controlled = session_info(state), state.control.ever
+        logs = _history(state, rows[0, SAMPLE_T], rows[-1, SAMPLE_T]) if rows.shape[0] else None
+    traj = state.recorder.to_trajectory(params, info, rows, controlled=controlled)
+    if logs is None:
+        return traj
+    history = world_history(*logs)
+    if not history.width:
+        return traj
+    world = (history.names, history.block(rows))
+    return dataclasses.replace(traj, info=_with_world(traj.info, history), world=world)
 
 
 def export_rows(state: LiveState, lock: threading.RLock) -> tuple[Export, Iterator[np.ndarray]]:
@@ -89,9 +112,13 @@ def export_rows(state: LiveState, lock: threading.RLock) -> tuple[Export, Iterat
         first, end = recorder.bounds()
         generation = recorder.generation
         t_first = recorder.row_at(first)[SAMPLE_T] if end > first else 0.0
-        columns = CONTROLLED_COLUMNS if state.control.ever else COLUMNS
-        export = Export(state.param_log.at(t_first), session_info(state), end - first, columns)
-    width = len(columns)
+        t_last = recorder.row_at(end - 1)[SAMPLE_T] if end > first else 0.0
+        base = CONTROLLED_COLUMNS if state.control.ever else COLUMNS
+        params, info = state.param_log.at(t_first), session_info(state)
+        logs = _history(state, t_first, t_last)
+    history = world_history(*logs)
+    export = Export(params, _with_world(info, history), end - first, base + history.names)
+    width = len(base)
 
     def chunks():
         a = first
@@ -105,6 +132,9 @@ def export_rows(state: LiveState, lock: threading.RLock) -> tuple[Export, Iterat
                     return
                 block = recorder.rows_between(a, min(a + EXPORT_CHUNK_ROWS, end))
             a += block.shape[0]
-            yield block[:, :width]
+            if history.width:  # the kernels run here, after the lock is released
+                yield np.hstack([block[:, :width], history.block(block)])
+            else:
+                yield block[:, :width]
 
     return export, chunks()

@@ -27,7 +27,7 @@ from .inputs import tau_inputs
 from .integrator_choice import IntegratorChoice
 from .param_log import ParamLog
 from .recorder import Recorder, sample_rows
-from .world import Pull, WorldReadout, world_readout, write_pull
+from .world import NO_PULL, Pull, PullSlots, WorldReadout, pull_slots, world_readout, write_pull
 from .world_inputs import PULL_STIFFNESS
 
 PHYSICS_DT = 1e-3  # [s] physics grid: the integrator's dense output is sampled every PHYSICS_DT
@@ -100,6 +100,8 @@ class LiveState:
         self.failure = None
         self.events: deque[dict] = deque(maxlen=MAX_EVENTS)
         self.param_log = ParamLog(self.params, PHYSICS_DT, RECORD_EVERY)
+        # The pull is not in `params`: its own log says which pull acted at each row (the CSV's pull_fx).
+        self.pull_log: ParamLog[PullSlots] = ParamLog(NO_PULL, PHYSICS_DT, RECORD_EVERY)
         self.recorder.clear()
         self.step_size = np.array([PHYSICS_DT])  # [s] DP5(4)'s step, carried from tick to tick
         self.implicit_step = np.array([PHYSICS_DT])  # [s] Rodas4's
@@ -120,6 +122,9 @@ class LiveState:
         """Start, move (a new anchor) or end (None) the pull; ``refresh``: recompute `world` (kernels)."""
         self.pull = pull
         write_pull(self.pvec, pull, self.pull_stiffness)
+        slots = pull_slots(self.pvec)
+        if slots != self.pull_log.last:
+            self.pull_log.change(self.step, slots)
         if refresh:
             self.refresh_world()
 
@@ -168,4 +173,6 @@ class LiveState:
         recorder = self.recorder
         recorder.append(sample_rows(t, y, tau, control, self.pvec))
         if recorder.dropped:
-            self.param_log.trim(recorder.row_at(recorder.bounds()[0])[SAMPLE_T])
+            t_oldest = recorder.row_at(recorder.bounds()[0])[SAMPLE_T]
+            self.param_log.trim(t_oldest)
+            self.pull_log.trim(t_oldest)

@@ -74,6 +74,15 @@ class WorldReadout:
         return float(row[4] / row[3]), float(row[5] / row[3])
 
 
+PullSlots = tuple[float, ...]  # the pull's slots of the parameter vector, `layout.P_PULL` .. `P_SIZE`
+NO_PULL: PullSlots = (0.0,) * (layout.P_SIZE - layout.P_PULL)
+
+
+def pull_slots(pvec: np.ndarray) -> PullSlots:
+    """The pull's slots of ``pvec`` (what `write_pull` wrote), as an immutable value for `ParamLog`."""
+    return tuple(float(x) for x in pvec[layout.P_PULL : layout.P_SIZE])
+
+
 def write_pull(pvec: np.ndarray, pull: Pull | None, stiffness: float) -> None:
     """Write the pull's slots of the parameter vector (all zero without a pull)."""
     pvec[layout.P_PULL : layout.P_PULL_MAX_FORCE + 1] = 0.0
