@@ -16,14 +16,16 @@ from octarm_app.core.limits import RECORDING_SAMPLES
 from octarm_app.io import run_csv
 from octarm_app.io.presets import load_preset
 from octarm_app.io.run_csv import MAX_RUN_BYTES, MAX_RUN_ROWS, read_run
-from octarm_app.io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS, format_rows
+from octarm_app.io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS, format_rows, world_columns_of
+from octarm_app.kernels.layout import MAX_LOADS, MAX_OBSTACLES
 from octarm_app.live import engine as eng
 
 
 def test_limits_cover_a_full_recording_of_the_widest_rows():
     assert eng.RECORDER_CAPACITY == RECORDING_SAMPLES
     assert MAX_RUN_ROWS > RECORDING_SAMPLES
-    widest = np.full((1, len(CONTROLLED_COLUMNS)), -1.2345678901234567e-100)
+    world = world_columns_of(MAX_LOADS, MAX_OBSTACLES, pull=True)  # every load and obstacle, and a pull
+    widest = np.full((1, len(CONTROLLED_COLUMNS) + len(world)), -1.2345678901234567e-100)
     assert RECORDING_SAMPLES * len(format_rows(widest)) <= MAX_RUN_BYTES
 
 

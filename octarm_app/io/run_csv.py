@@ -1,7 +1,8 @@
 """Reading a run back: a trajectory CSV (this project's, or measured data: t and q) as a `Trajectory`.
 
 Accepted: any CSV whose header has at least ``t, d1, d2, d3, k1, k2, k3``
-(columns in any order; other columns are ignored unless they are this
+(columns in any order; other columns, such as the controller's and the
+world's, which may be empty (``nan``), are ignored unless they are this
 project's rates ``d1_dot .. k3_dot`` or inputs ``tau1 .. tau6``, which are
 used). What a file lacks is derived with the model: the rates by finite
 differences of q (`numpy.gradient`, second order), the inputs as zero, the
@@ -40,10 +41,15 @@ import pyarrow.csv as pacsv
 from ..core.limits import RECORDING_SAMPLES, short_section
 from ..core.params import ArmParams
 from ..core.trajectory import Trajectory
+from ..kernels import layout
 from ..kernels.layout import SAMPLE_COLUMNS, SAMPLE_Q, SAMPLE_QD, SAMPLE_T, SAMPLE_TAU
-from .trajectory_csv import CONTROLLED_COLUMNS, sidecar_path
+from .trajectory_csv import CONTROLLED_COLUMNS, sidecar_path, world_columns_of
 
-WIDEST_ROW_BYTES = len(CONTROLLED_COLUMNS) * 25  # 35 numbers of at most 24 characters, and their separators
+# The widest row the app writes: the sample, the controller's columns and the most world columns (every
+# load, every obstacle, the pull), each number at most 24 characters and its separator.
+_WORLD = world_columns_of(layout.MAX_LOADS, layout.MAX_OBSTACLES, pull=True)
+WIDEST_COLUMNS = CONTROLLED_COLUMNS + tuple(name for name, _ in _WORLD)
+WIDEST_ROW_BYTES = len(WIDEST_COLUMNS) * 25
 MAX_RUN_ROWS = RECORDING_SAMPLES * 5 // 4  # data rows: a full recording and a quarter more
 MAX_RUN_BYTES = (
     MAX_RUN_ROWS * WIDEST_ROW_BYTES

@@ -35,7 +35,7 @@ class Export:
     params: ArmParams  # in effect at the first row kept
     info: dict
     rows: int  # rows the export will yield unless the recording is reset meanwhile
-    columns: tuple[str, ...] = COLUMNS  # of each row: CONTROLLED_COLUMNS once a controller ran, then the world's
+    columns: tuple[str, ...] = COLUMNS  # CONTROLLED_COLUMNS once a controller ran; then the world's
 
 
 def session_info(state: LiveState) -> dict:
