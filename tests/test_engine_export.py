@@ -6,6 +6,7 @@ from __future__ import annotations
 import gzip
 import io
 import json
+import threading
 import zipfile
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from octarm_app.kernels import layout
 from octarm_app.kernels.layout import SAMPLE_T
 from octarm_app.kernels.world import world_contacts
 from octarm_app.live import engine as eng
+from octarm_app.live import world_export
 from octarm_app.live.world_inputs import PULL_MAX_FORCE
 
 CHANGES = 1200  # parameter changes: more than the engine keeps events of (MAX_EVENTS)
@@ -318,3 +320,39 @@ def test_point_forces_come_first_and_match_what_simulate_writes_for_the_same_row
     floor_only = params.replace(obstacles=params.obstacles[:1])
     expected = _contacts(floor_only, q[~both], qd[~both])[:, 0, :3]
     np.testing.assert_allclose(_contact_columns(cols, 1)[~both], expected, rtol=1e-12, atol=1e-12)
+
+
+def _free(lock) -> bool:
+    """Whether another thread could take ``lock`` now."""
+    free = []
+
+    def attempt() -> None:
+        taken = lock.acquire(blocking=False)
+        if taken:
+            lock.release()
+        free.append(taken)
+
+    thread = threading.Thread(target=attempt)
+    thread.start()
+    thread.join()
+    return free[0]
+
+
+def test_the_world_columns_are_computed_outside_the_engines_lock(preset, monkeypatch):
+    """Every call of the contact kernel a download makes finds the engine's lock free: physics never
+    waits for the world's columns."""
+    e = eng.SimEngine(preset, recorder_capacity=20_000)
+    e._apply(eng.UpdateParams({"obstacles": (DISC,)}))
+    for _ in range(20):
+        e._apply(eng.Step(1.0))
+    free = []
+    kernel = world_export.world_outputs
+
+    def probed(*args) -> None:
+        free.append(_free(e._lock))
+        kernel(*args)
+
+    monkeypatch.setattr(world_export, "world_outputs", probed)
+    export, chunks = e.export()
+    assert sum(chunk.shape[0] for chunk in chunks) == export.rows > eng.EXPORT_CHUNK_ROWS
+    assert len(free) >= export.rows // eng.EXPORT_CHUNK_ROWS and all(free)
