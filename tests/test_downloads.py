@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from octarm_app.app import file_server
-from octarm_app.app.downloads import Downloads
+from octarm_app.app.downloads import CSV_NAME, Downloads
 from octarm_app.app.file_server import FileServer, fetch_script
+from octarm_app.core.world import Disc
 from octarm_app.io.downloads import StreamResult, csv_gz_stream, formatted_pieces, run_zip_stream
 from octarm_app.io.presets import load_preset
 from octarm_app.io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS, write_csv_stream
@@ -200,3 +201,31 @@ def test_a_session_that_used_a_controller_downloads_its_controller_columns(files
     assert archive.read("octarm_trajectory.csv").split(b"\n", 1)[0].decode().split(",") == list(
         CONTROLLED_COLUMNS
     )
+
+
+def test_a_session_with_a_world_downloads_its_world_columns_both_ways(files):
+    """A controlled session with an obstacle and a pull: both buttons, through viser's websocket and
+    through the download server, write the controller's columns, then the obstacle's contact and the
+    pull's force, with their units and the sidecar's note of how they are filled."""
+    engine = eng.SimEngine(load_preset("octarm_interactive"))
+    engine._apply(eng.SetControlMode("tip_impedance"))
+    engine._apply(eng.SetTarget(0.7, 0.2))
+    engine._apply(eng.UpdateParams({"obstacles": (Disc(center=(0.6, 0.06), radius=0.05),)}))
+    engine._apply(eng.StartPull(2, 1.0, 0.6, 0.4))
+    engine._apply(eng.Step(0.2))
+    world = ["contact1_fx", "contact1_fz", "contact1_points", "pull_fx", "pull_fz"]
+    downloads = Downloads.__new__(Downloads)  # the buttons' logic without a viser server
+    downloads._engine, downloads._files, downloads._busy = engine, None, threading.Lock()
+    downloads._notify = lambda *a: None
+    client = FakeClient()
+    downloads._send(FakeEvent(client), "x.csv.gz", "application/gzip", downloads._csv)
+    ((_, data),) = client.sent
+    assert gzip.decompress(data).split(b"\n", 1)[0].decode().split(",") == [*CONTROLLED_COLUMNS, *world]
+    downloads._send(FakeEvent(client), "x.zip", "application/zip", downloads._zip)
+    archive = zipfile.ZipFile(io.BytesIO(client.sent[-1][1]))
+    meta = json.loads(archive.read("octarm_trajectory.json"))
+    units = {c["name"]: c["unit"] for c in meta["columns"]}
+    assert [units[n] for n in world] == ["N", "N", "1", "N", "N"]
+    assert meta["world_columns"]["obstacles"] == 1 and meta["world_columns"]["pull"] is True
+    status, _, body = get(files, files.offer(CSV_NAME, "application/gzip", downloads._csv))
+    assert status == 200 and body == data  # the same file, over plain HTTP
