@@ -200,9 +200,10 @@ def test_obstacles_added_and_removed_while_recording_fill_their_columns_only_whi
         times.append(e.snapshot().t)
         e._apply(eng.UpdateParams({"obstacles": obstacles}))
     e._apply(eng.Step(0.3))
-    cols, _ = _download(e)
+    cols, data = _download(e)
     names = tuple(cols)[len(COLUMNS) :]
     assert names == tuple(f"contact{o}_{w}" for o in (1, 2) for w in ("fx", "fz", "points"))
+    np.testing.assert_array_equal(read_run(data, "live.csv.gz").t, cols["t"])  # empty cells load back
     t = cols["t"]
     q, qd = _state(cols)
     before, after = t < times[0], t >= times[2]
