@@ -21,8 +21,10 @@ from ..core.trajectory import Trajectory
 from ..io.trajectory_csv import COLUMNS, CONTROLLED_COLUMNS
 from ..kernels.layout import SAMPLE_T
 from .inputs import describe
+from .param_log import ParamLog
 from .state import PHYSICS_DT, RECORD_EVERY, LiveState
 from .stepper import LIVE_ATOL, LIVE_RTOL
+from .world import PullSlots
 from .world_export import WorldHistory, world_history
 
 EXPORT_CHUNK_ROWS = 2_000  # rows per chunk of `export_rows`: ~20 ms of formatting holding the GIL
@@ -73,7 +75,9 @@ def _controller_now(state: LiveState) -> dict | None:
     return None if control.controller is None else control.controller.to_dict()
 
 
-def _history(state: LiveState, t_first: float, t_last: float) -> tuple:
+def _history(
+    state: LiveState, t_first: float, t_last: float
+) -> tuple[ParamLog[ArmParams], ParamLog[PullSlots], float, float]:
     """What `world_history` needs of the rows from t_first to t_last [s]; call with the lock held."""
     return state.param_log.copy(), state.pull_log.copy(), t_first, t_last
 
