@@ -251,3 +251,19 @@ def test_live_engine_applies_a_presets_scheduled_force():
     assert snap.failure is None and snap.t == pytest.approx(3.0)
     assert engine._state.pvec[layout.P_LOADS + layout.LOAD_FORCE + 1] == 2.0  # the plateau, in effect
     assert tip_pose(snap.q)[1] > 0.15  # bent towards +z as in the preset's own run
+
+
+def test_the_live_download_records_the_scheduled_force_at_each_row():
+    from test_engine_export import _download
+
+    from octarm_app.live import engine as eng
+
+    engine = eng.SimEngine(load_preset("world_tip_force_ramp"), recorder_capacity=4000)
+    for _ in range(3):
+        engine._apply(eng.Step(1.0))
+    cols, _ = _download(engine)
+    t = cols["t"]
+    by_hand = np.where(t < 0.5, 0.0, np.where(t < 2.5, 2.0 * (t - 0.5) / 2.0, 2.0))
+    assert t[-1] > 2.9
+    np.testing.assert_allclose(cols["load1_fz"], by_hand, rtol=0, atol=1e-12)
+    assert np.all(cols["load1_fx"] == 0.0)
