@@ -5,7 +5,8 @@ filled by `octarm_app.core.control`) and a state ``cstate`` (`S_*`) carried from
 one control step to the next. `control_torque` runs once per physics sample
 (1 kHz) and its torque is held until the next sample (zero-order hold), as a
 digital controller's would be; `controlled_advance` integrates the closed
-loop with RK4 or DP5(4) between samples. docs/control.md gives the laws.
+loop with RK4 or DP5(4) between samples, `controlled_advance_implicit` with
+Rodas4. docs/control.md gives the laws.
 
 The reference. Every law follows a joint-space reference q_r(t) with q_r',
 q_r''. For a joint set point it is that set point, at rest. For a tip target
@@ -31,9 +32,21 @@ import math
 
 import numpy as np
 
-from ._jit import kernel
+from ._jit import inlined_kernel, kernel
 from .arm import arm_terms, cholesky_solve
-from .integrators import dp54_advance, rk4_integrate, state_status
+from .implicit import (
+    CLOCK_STEP_NEXT,
+    CLOCK_STEP_TAKEN,
+    CLOCK_T,
+    CLOCK_T_PREV,
+    COUNT_ACCEPTED,
+    COUNT_BREAK,
+    COUNT_JACOBIANS,
+    COUNT_REJECTED,
+    COUNT_RHS,
+    ros_step,
+)
+from .integrators import dp54_advance, rk4_integrate, state_rate, state_status
 from .kinematics import tip_bias_acceleration, tip_jacobian
 from .layout import (
     C_ANTIWINDUP,
@@ -83,7 +96,10 @@ from .layout import (
     S_READY,
     S_T,
     S_T_SAT,
+    STATUS_NOT_SPD,
     STATUS_OK,
+    STATUS_STEP_BUDGET,
+    STATUS_STEP_COLLAPSE,
     TARGET_CIRCLE,
     TARGET_JOINT,
 )
@@ -408,6 +424,8 @@ def control_torque(t, y, pvec, cvec, cstate, tau, row):
 
 METHOD_RK4 = 0
 METHOD_DP54 = 1
+METHOD_IMPLICIT = 2  # Rodas4: its own kernel, `controlled_advance_implicit`
+CONTROL_JACOBIAN_REUSE = 0.0  # `controlled_advance_implicit`'s ``reuse``: a fresh Jacobian every step
 
 
 @kernel
@@ -419,8 +437,11 @@ def controlled_advance(
 
     method: `METHOD_RK4` (one RK4 step per interval) or `METHOD_DP54`
     (`integrators.dp54_advance` over each interval, its step size carried in
-    step_io). out_y (n, 12), out_tau (n, 6) and out_ctrl (n, `N_CONTROL_COLUMNS`)
-    receive the samples; out_tau[i] is the torque held from t_grid[i] on.
+    step_io); Rodas4 (`METHOD_IMPLICIT`) has a kernel of its own,
+    `controlled_advance_implicit`, which the live engine's warm-up does not
+    compile. out_y (n, 12), out_tau (n, 6) and out_ctrl (n,
+    `N_CONTROL_COLUMNS`) receive the samples; out_tau[i] is the torque held
+    from t_grid[i] on.
     stats, last, h_min, max_steps (over the whole call): as for `dp54_advance`.
     held (6, N_COLS) is scratch for the schedule table of the held torque, and
     held_view a read-only view of it (`octarm_app.core.control.held_torque_table`):
@@ -485,3 +506,119 @@ def controlled_advance(
     for j in range(N_DOF):
         out_tau[n_out - 1, j] = tau[j]
     return n_out, STATUS_OK
+
+
+@inlined_kernel
+def _hold_restart(t, y_now, pvec, table, walk):
+    """Carry the Rodas4 walk into the next interval at (t [s], y_now), its torque held in ``table``.
+
+    The rate y'(t) is evaluated afresh (the torque has changed); the walk's
+    step proposal, its Jacobian and that Jacobian's age stay as they are.
+    Returns STATUS_OK, or STATUS_NOT_SPD if M(y_now) is not positive definite.
+    """
+    clock, counts, y, _, _, f0, _, _, _, _, _, _, _, tau, M, bias, G, rhs = walk
+    for j in range(N_STATE):
+        y[j] = y_now[j]
+    clock[CLOCK_T_PREV] = clock[CLOCK_T] = t
+    clock[CLOCK_STEP_TAKEN] = 0.0
+    counts[COUNT_BREAK] = 0  # a held torque has no breaks
+    if not state_rate(t, y, pvec, table, bool(False), tau, f0, M, bias, G, rhs):
+        return STATUS_NOT_SPD
+    counts[COUNT_RHS] += 1
+    return STATUS_OK
+
+
+@kernel
+def controlled_advance_implicit(
+    y0, t_grid, pvec, cvec, cstate, rtol, atol, step_io, h_min, max_steps, reuse,
+    out_y, out_tau, out_ctrl, stats, last, held, held_view, walk,
+):  # fmt: skip
+    """`controlled_advance` with Rodas4 (`implicit.ros_step`) over each interval, its torque held.
+
+    The arguments are `controlled_advance`'s without ``method``, and:
+    reuse: `implicit.ros_step`'s Jacobian carry-over threshold (0: a fresh
+    Jacobian every step); walk: an `implicit.ros_walk`, carried from call to
+    call of one run, so that a run advanced in pieces takes the same steps,
+    with the same Jacobians, as in one call. stats (4) receives [accepted
+    steps, rejected steps, right-hand-side calls, Jacobians] of this call.
+    A held torque is constant within its interval, so each interval's walk
+    is autonomous (`implicit.table_is_constant`: no df/dt). Returns (samples
+    written, status).
+
+    The Jacobian. One walk serves the whole run: at each sample only y'(t)
+    is evaluated afresh (1 right-hand side), the step size carries over as
+    DP5(4)'s does, and the Jacobian is what ``reuse`` says. The torque enters
+    the generalized forces additively, but d q''/dq does depend on it:
+    q'' = M(q)^-1 (tau - ...), so d q''/dq holds -M^-1 (dM/dq) q'' (only
+    d q''/dq' = -M^-1 (dh/dq' + D) is free of tau). A Jacobian carried into
+    the next interval is therefore stale in the torque as well as in the
+    state, like any carried-over Jacobian of Rodas4, which is not a W-method.
+    Measured over 5 s at rtol 1e-8, atol 1e-10 (5000 intervals of 1 ms,
+    about 5 to 7 Rodas4 steps each): carrying it (``reuse`` 0.5) saves 20 %
+    of the right-hand sides without contact (control_tip_setpoint, 378k
+    against 474k) but costs 4 % more and 1.6x the wall time pressing into a
+    disc (world_disc_push: 22,592 rejected steps against 4,991), where the
+    contact's stiffness changes within a step; carrying it across the sample
+    boundary only (one Jacobian saved per interval) saved 1-13 % of the
+    right-hand sides, not of the wall time, for 1.6x the rejected steps in
+    contact. So the run takes `CONTROL_JACOBIAN_REUSE` (0: a fresh Jacobian
+    every step, as the open-loop run does); the Jacobian is the price of the
+    method being safe where the arm is stiff.
+    """
+    n_out = t_grid.shape[0]
+    for j in range(N_DOF):
+        for c in range(N_COLS):
+            held[j, c] = 0.0
+        held[j, COL_CHANNEL] = j
+        held[j, COL_KIND] = KIND_CONSTANT
+        held[j, COL_START] = -np.inf
+        held[j, COL_END] = np.inf
+    no_breaks = np.empty(0)
+    clock, counts, y = walk[0], walk[1], walk[2]
+    counts[COUNT_ACCEPTED] = counts[COUNT_REJECTED] = counts[COUNT_RHS] = counts[COUNT_JACOBIANS] = 0
+    clock[CLOCK_STEP_NEXT] = step_io[0]
+    tau = np.empty(N_DOF)
+    y_hold = y0.copy()
+    for j in range(N_STATE):
+        out_y[0, j] = y_hold[j]
+    for c in range(4):
+        stats[c] = 0
+    last[0] = t_grid[0]
+    for j in range(N_STATE):
+        last[1 + j] = y_hold[j]
+    status = state_status(y_hold, pvec)
+    if status != STATUS_OK:
+        out_tau[0, :] = 0.0
+        out_ctrl[0, :] = np.nan
+        return 1, status
+    written = n_out
+    for n in range(n_out - 1):
+        control_torque(t_grid[n], y_hold, pvec, cvec, cstate, tau, out_ctrl[n])
+        for j in range(N_DOF):
+            out_tau[n, j] = tau[j]
+            held[j, COL_VALUE] = tau[j]
+        status = _hold_restart(t_grid[n], y_hold, pvec, held_view, walk)
+        while status == STATUS_OK and clock[CLOCK_T] < t_grid[n + 1]:
+            status = ros_step(
+                t_grid[n + 1], no_breaks, pvec, held_view, rtol, atol, h_min, max_steps, reuse, walk
+            )
+        if status != STATUS_OK:
+            written = n + 1
+            break
+        for j in range(N_STATE):
+            y_hold[j] = y[j]
+            out_y[n + 1, j] = y[j]
+    if written == n_out:
+        control_torque(t_grid[n_out - 1], y_hold, pvec, cvec, cstate, tau, out_ctrl[n_out - 1])
+        for j in range(N_DOF):
+            out_tau[n_out - 1, j] = tau[j]
+    stats[0] = counts[COUNT_ACCEPTED]
+    stats[1] = counts[COUNT_REJECTED]
+    stats[2] = counts[COUNT_RHS]
+    stats[3] = counts[COUNT_JACOBIANS]
+    if status in (STATUS_OK, STATUS_STEP_BUDGET, STATUS_STEP_COLLAPSE):  # the walk is valid
+        step_io[0] = clock[CLOCK_STEP_NEXT]
+        last[0] = clock[CLOCK_T]
+        for j in range(N_STATE):
+            last[1 + j] = y[j]
+    return written, status

@@ -25,6 +25,7 @@ from ..kernels import layout
 from .scipy_run import run_scipy
 
 PROGRESS_CHUNK = 500  # samples per chunk when a progress callback is given
+CONTROLLED_METHODS = ("rk4", "adaptive", "implicit")  # what a `Controller`'s closed loop runs with
 
 Progress = Callable[[float, float], None] | None
 RunResult = tuple[int, int, np.ndarray, np.ndarray, np.ndarray]  # written, status, out_y, out_tau, stats
@@ -33,6 +34,12 @@ RunResult = tuple[int, int, np.ndarray, np.ndarray, np.ndarray]  # written, stat
 def _outputs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Zeroed out_y (n, 12), out_tau (n, 6) and stats [accepted, rejected, rhs calls]."""
     return np.zeros((n, layout.N_STATE)), np.zeros((n, 6)), np.zeros(3, dtype=np.int64)
+
+
+def _one_of(names: tuple[str, ...]) -> str:
+    """'a', 'b' or 'c'."""
+    quoted = [repr(x) for x in names]
+    return ", ".join(quoted[:-1]) + " or " + quoted[-1]
 
 
 def _chunks(n: int, progress: Progress) -> range:
@@ -167,35 +174,46 @@ def run_controlled(
     progress: Progress,
     info: dict,
 ) -> Trajectory:
-    """The closed loop of `simulate` with a `Controller`: `kernels.control.controlled_advance`.
+    """The closed loop of `simulate` with a `Controller`: `kernels.control.controlled_advance`
+    ("rk4", "adaptive") or `kernels.control.controlled_advance_implicit` ("implicit").
 
     The step size (step_io), the remaining step budget and the smallest step
-    (that of the whole run) carry over from chunk to chunk.
+    (that of the whole run) carry over from chunk to chunk, and so does the
+    Rodas4 walk (its Jacobian): a run with progress takes the same steps.
     """
-    if method not in ("rk4", "adaptive"):  # the closed-loop kernel has no "implicit" (yet)
-        raise ValueError(f"a controller runs with method 'rk4' or 'adaptive', got {method!r}")
+    if method not in CONTROLLED_METHODS:
+        raise ValueError(f"a controller runs with method {_one_of(CONTROLLED_METHODS)}, got {method!r}")
     cvec = control_vector(controller, params, y0[:6])
     cstate = new_state()
     pvec = params.to_vector()
     n = t_grid.shape[0]
-    out_y, out_tau, total = _outputs(n)
+    out_y, out_tau, _ = _outputs(n)
     out_ctrl = np.full((n, layout.N_CONTROL_COLUMNS), np.nan)
-    stats = np.zeros(3, dtype=np.int64)
+    total = np.zeros(4, dtype=np.int64)  # accepted, rejected, rhs calls, Jacobians
+    stats = np.zeros(4, dtype=np.int64)
     last = np.empty(layout.N_STATE + 1)
     step_io = np.array([min(ki.first_step(t_grid[0], t_grid[-1]), t_grid[1] - t_grid[0])])
     h_min = ki.min_step(t_grid[-1])
-    code = kc.METHOD_RK4 if method == "rk4" else kc.METHOD_DP54
     held, held_view = held_torque_table()
+    walk = kim.ros_walk() if method == "implicit" else None
     out_y[0] = y0
     written, status = 1, layout.STATUS_OK
     chunks = _chunks(n, progress)
     for a in chunks:
         b = min(a + chunks.step, n - 1)
         budget = max_steps - total[0] - total[1]
-        got, status = kc.controlled_advance(
-            code, out_y[a].copy(), t_grid[a : b + 1], pvec, cvec, cstate, rtol, atol, step_io, h_min,
-            budget, out_y[a:], out_tau[a:], out_ctrl[a:], stats, last, held, held_view,
-        )  # fmt: skip
+        if walk is not None:
+            got, status = kc.controlled_advance_implicit(
+                out_y[a].copy(), t_grid[a : b + 1], pvec, cvec, cstate, rtol, atol, step_io, h_min,
+                budget, kc.CONTROL_JACOBIAN_REUSE, out_y[a:], out_tau[a:], out_ctrl[a:], stats, last,
+                held, held_view, walk,
+            )  # fmt: skip
+        else:
+            code = kc.METHOD_RK4 if method == "rk4" else kc.METHOD_DP54
+            got, status = kc.controlled_advance(
+                code, out_y[a].copy(), t_grid[a : b + 1], pvec, cvec, cstate, rtol, atol, step_io, h_min,
+                budget, out_y[a:], out_tau[a:], out_ctrl[a:], stats[:3], last, held, held_view,
+            )  # fmt: skip
         total += stats
         written = a + got
         if status != layout.STATUS_OK:
@@ -210,6 +228,8 @@ def run_controlled(
         rejected_steps=int(total[1]),
         rhs_evaluations=int(total[2]),
     )
+    if method == "implicit":
+        info["jacobians"] = int(total[3])
     return finish(params, info, t_grid, written, status, out_y, out_tau, out_ctrl)
 
 
