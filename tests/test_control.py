@@ -5,7 +5,9 @@ central differences of the tip pose and of J q', over random states that
 include the straight arm. Closed loops (`octarm_app.core.control`, run through
 `simulate`): convergence to random reachable targets, the Lyapunov function
 of joint PD, torque limits, targets out of reach, tracking of a circle, and
-independence of how the run is chunked or integrated.
+independence of how the run is chunked or integrated: RK4, DP5(4) and
+Rodas4 against each other and against DOP853 integrating the same held-torque
+loop (the kernel's law called from Python at each sample).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from octarm_app.core.control import (
 )
 from octarm_app.core.model import mass_matrix
 from octarm_app.core.params import FieldError
-from octarm_app.io.presets import load_preset, preset_names
+from octarm_app.io.presets import load_preset, preset_dir, preset_names
 from octarm_app.kernels import layout
 from octarm_app.kernels.kinematics import tip_bias_acceleration, tip_jacobian
 from octarm_app.sim.simulate import preset_inputs, simulate_preset
@@ -208,7 +210,7 @@ def test_chunked_run_equals_one_piece_and_rk4_agrees_with_adaptive():
 
 
 def test_controller_refuses_scipy_and_bad_specs():
-    with pytest.raises(ValueError, match="rk4' or 'adaptive'"):
+    with pytest.raises(ValueError, match="a controller runs with method 'rk4', 'adaptive' or 'implicit'"):
         simulate(ARM.params, ARM.q0, tau=TipImpedance(target=(0.7, 0.2)), method="scipy")
     with pytest.raises(FieldError, match="exactly one of target or path"):
         TipImpedance()
@@ -312,3 +314,131 @@ def test_preset_with_a_length_range_below_the_floor_is_refused_with_its_key(tmp_
     bad.write_text(text.replace("[controller]", f"[controller]\nlength_range = [{0.9 * floor}, 0.5]", 1))
     with pytest.raises(PresetError, match=r"low\.toml: controller\.length_range\[0\]: .*min_length"):
         load_preset(str(bad))
+
+
+# The closed loop with Rodas4 ("implicit", `kernels.control.controlled_advance_implicit`).
+TIGHT = dict(rtol=1e-11, atol=1e-13)
+CIRCLE_LAW = TipImpedance(path=Circle(center=(0.8, 0.15), radius=0.05, period=5.0), tau_limit=ARM.tau_range)
+
+
+def held_torque_law(law: Controller, params, q0):
+    """``tau(t, q, qd)``: the kernel's law (`kernels.control.control_torque`) with a state of its own, for
+    `simulate` to sample and hold through its callable path, which any method integrates."""
+    from octarm_app.core.control import new_state
+    from octarm_app.kernels import control as kc
+
+    cvec = control_vector(law, params, np.asarray(q0, dtype=float))
+    cstate = new_state()
+    pvec = params.to_vector()
+    tau = np.empty(6)
+    row = np.empty(layout.N_CONTROL_COLUMNS)
+
+    def tau_of(t, q, qd):
+        kc.control_torque(t, np.r_[q, qd], pvec, cvec, cstate, tau, row)
+        return tau.copy()
+
+    return tau_of
+
+
+def test_implicit_closed_loop_equals_adaptive_and_dop853():
+    # Three integrators of one held-torque loop at tight tolerances (rtol 1e-11 of states of order
+    # 0.3 m and 1/m, rates of order 1). The loop is stable, so their errors stay of the order of the
+    # tolerance instead of growing over the 1000 intervals: 1e-10 on q and 1e-9 on q' and tau allow
+    # 10 and 100 tolerances (measured: 1.2e-12, 5.9e-12, 5.4e-12 against both).
+    implicit = simulate(ARM.params, ARM.q0, tau=CIRCLE_LAW, t_end=1.0, method="implicit", **TIGHT)
+    adaptive = simulate(ARM.params, ARM.q0, tau=CIRCLE_LAW, t_end=1.0, method="adaptive", **TIGHT)
+    dop853 = simulate(
+        ARM.params, ARM.q0, tau=held_torque_law(CIRCLE_LAW, ARM.params, ARM.q0), t_end=1.0, method="scipy",
+        rtol=1e-12, atol=1e-14,
+    )  # fmt: skip
+    assert np.abs(implicit.q - ARM.q0).max() > 0.01  # the arm moved: the comparison means something
+    for other in (adaptive, dop853):
+        np.testing.assert_allclose(implicit.q, other.q, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(implicit.qd, other.qd, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(implicit.tau, other.tau, rtol=0, atol=1e-9)
+    loose = simulate(ARM.params, ARM.q0, tau=CIRCLE_LAW, t_end=1.0, method="implicit")
+    assert np.abs(loose.q - dop853.q).max() > 10 * np.abs(implicit.q - dop853.q).max()
+
+
+def _rhs_count(info: dict, intervals: int) -> int:
+    """What Rodas4 should have counted: 12 differences per Jacobian, 5 stages per try, the end rate of
+    each accepted step, and y' afresh at each sample (its torque changed)."""
+    tries = info["steps"] + info["rejected_steps"]
+    return 12 * info["jacobians"] + 5 * tries + info["steps"] + intervals
+
+
+@pytest.mark.parametrize("law", LAWS, ids=lambda c: c.__name__)
+def test_every_law_runs_with_implicit_and_agrees_with_adaptive(law):
+    target = (0.75, 0.25)
+    controller = law(target=target, tau_limit=ARM.tau_range)
+    run = {
+        m: simulate(ARM.params, ARM.q0, tau=controller, t_end=2.0, method=m) for m in ("adaptive", "implicit")
+    }
+    implicit = run["implicit"]
+    assert implicit.info["status"] == "ok" and implicit.info["method"] == "implicit"
+    # Both at the default tolerances (rtol 1e-8, atol 1e-10), each within about 1e-9 of the exact loop
+    # (the circle's Rodas4 run at these tolerances: 1.2e-9 from DOP853 at 1e-12; measured here 2.1e-9
+    # between the two): 2e-8 allows ten times that.
+    np.testing.assert_allclose(implicit.q, run["adaptive"].q, rtol=0, atol=2e-8)
+    assert implicit.control is not None
+    np.testing.assert_array_equal(implicit.control[:, :2], np.tile(target, (len(implicit.t), 1)))
+    # A fresh Jacobian for every accepted step (`kernels.control.CONTROL_JACOBIAN_REUSE` = 0).
+    assert implicit.info["jacobians"] == implicit.info["steps"] > 0
+    assert implicit.info["rhs_evaluations"] == _rhs_count(implicit.info, len(implicit.t) - 1)
+    assert "jacobians" not in run["adaptive"].info
+
+
+def test_implicit_closed_loop_in_chunks_takes_the_same_steps():
+    whole = simulate(ARM.params, ARM.q0, tau=CIRCLE_LAW, t_end=1.2, method="implicit")
+    chunked = simulate(
+        ARM.params, ARM.q0, tau=CIRCLE_LAW, t_end=1.2, method="implicit", progress=lambda *a: None
+    )
+    for a in ("q", "qd", "tau", "control"):
+        np.testing.assert_array_equal(getattr(whole, a), getattr(chunked, a))
+    for key in ("steps", "rejected_steps", "rhs_evaluations", "jacobians"):
+        assert whole.info[key] == chunked.info[key]
+
+
+def test_disc_push_preset_runs_implicit_and_agrees_with_its_adaptive_run(tmp_path):
+    from octarm_app.kernels.world import world_contacts
+
+    text = (preset_dir() / "world_disc_push.toml").read_text()
+    assert 'method = "adaptive"' in text
+    path = tmp_path / "world_disc_push_implicit.toml"
+    path.write_text(text.replace('method = "adaptive"', 'method = "implicit"'))
+    preset = load_preset(str(path))
+    assert preset.method == "implicit"
+    implicit = simulate_preset(preset)
+    adaptive = simulate_preset(load_preset("world_disc_push"))
+    assert implicit.info["method"] == "implicit" and implicit.info["jacobians"] > 0
+    # The arm presses on the disc at the end: contact is what this run is about.
+    summary = np.zeros((1, layout.CONTACT_SUMMARY_SIZE))
+    pvec = preset.params.to_vector()
+    assert world_contacts(implicit.q[-1], implicit.qd[-1], pvec, np.zeros(6), summary) > 0
+    # Against a tight DP5(4) run, each at the default tolerances (rtol 1e-8): Rodas4 measured 3.9e-9 on
+    # q, DP5(4) 3.4e-7 (in contact DP5(4)'s error dominates their difference). Bounds: 10x Rodas4's
+    # and 3x DP5(4)'s, which is the looser because it is the less accurate in contact.
+    tight = simulate_preset(load_preset("world_disc_push"), rtol=1e-12, atol=1e-14)
+    assert np.abs(implicit.q - tight.q).max() < 4e-8
+    np.testing.assert_allclose(implicit.q, adaptive.q, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("method", ["adaptive", "implicit"])
+def test_implicit_closed_loop_reports_its_stops_like_adaptive(method):
+    from octarm_app.core.trajectory import SimulationError
+
+    law = CIRCLE_LAW
+    with pytest.raises(SimulationError) as budget:
+        simulate(ARM.params, ARM.q0, tau=law, t_end=1.0, method=method, max_steps=700)
+    traj = budget.value.trajectory
+    assert budget.value.status == layout.STATUS_STEP_BUDGET
+    assert traj.info["steps"] + traj.info["rejected_steps"] == 700
+    assert "step budget (max_steps)" in str(budget.value) and 0.0 < traj.t[-1] < 1.0
+    # A section driven into min_length faster than the torque limits can stop it.
+    q0 = np.array([0.3, 0.05, 0.3, 0.0, 0.0, 0.0])
+    weak = JointPD(q_target=(0.3,) * 3 + (0.0,) * 3, tau_limit=(1e-3,) * 6)
+    with pytest.raises(SimulationError) as short:
+        simulate(ARM.params, q0, qd0=[0, -20, 0, 0, 0, 0], tau=weak, t_end=0.2, method=method)
+    assert short.value.status == layout.STATUS_MIN_LENGTH
+    assert "d2 reached the minimum length 0.01 m at t = 0.003 s" in str(short.value)
+    assert len(short.value.trajectory.t) == 3
