@@ -21,6 +21,7 @@ import pytest
 from octarm_app import cli
 from octarm_app.io.presets import DEFAULT_PRESET, load_preset, preset_dir, preset_names
 from octarm_app.io.trajectory_csv import COLUMNS, read_trajectory_csv, trajectory_table
+from octarm_app.kernels import layout
 from octarm_app.sim.simulate import simulate_preset
 from octarm_app.sweeps import sweep_names
 
@@ -252,6 +253,26 @@ def test_simulate_overrides_method_and_dt(tmp_path):
     )
     assert np.array_equal(np.loadtxt(out, delimiter=",", skiprows=1), trajectory_table(expected))
     assert not out.with_suffix(".json").exists()
+
+
+def test_simulate_runs_a_controller_preset_with_method_implicit(tmp_path):
+    from octarm_app.io.trajectory_csv import CONTROLLED_COLUMNS
+
+    out = tmp_path / "implicit.csv"
+    argv = ["simulate", "control_tip_setpoint", "-o", str(out), "--t-end", "0.5", "--method", "implicit"]
+    assert cli.main([*argv, "--no-progress"]) == 0
+    expected = simulate_preset(
+        load_preset("control_tip_setpoint"), t_end=0.5, method="implicit", progress=lambda *a: None
+    )
+    data = read_trajectory_csv(out)
+    assert tuple(data) == CONTROLLED_COLUMNS
+    np.testing.assert_array_equal(data["d1"], expected.q[:, 0])
+    np.testing.assert_array_equal(data["ref_d1"], expected.control[:, layout.K_REF.start])
+    integrator = json.loads(out.with_suffix(".json").read_text())["integrator"]
+    assert integrator["method"] == "implicit" and integrator["input_hold"] == "zero-order"
+    for key in ("steps", "rejected_steps", "rhs_evaluations", "jacobians"):
+        assert integrator[key] == expected.info[key]
+    assert integrator["jacobians"] > 0
 
 
 @pytest.mark.parametrize(
