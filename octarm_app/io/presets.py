@@ -4,7 +4,8 @@ A preset file has a top-level ``description`` (one line) and the tables
 
     [params]    ArmParams fields (all optional; ArmParams' defaults otherwise)
     [initial]   q0 (required), qd0 (default zeros)
-    [run]       t_end, dt (required), method ("rk4" | "adaptive" | "scipy")
+    [run]       t_end, dt (required), method ("rk4" | "adaptive" | "implicit" | "scipy";
+                a [controller] runs with the first three)
     [inputs]    tau1 .. tau6: arrays of segment tables, Segment's fields
                 (optional; absent = zero; kind "constant" unless given)
     [sliders]   tau_range: 6 slider half-ranges (optional)

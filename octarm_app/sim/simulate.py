@@ -95,7 +95,7 @@ def simulate(
         default), a `octarm_app.core.control.Controller` (`JointPD`,
         `ComputedTorque`, `TipImpedance`: the closed loop runs in Numba, the
         controller sampled at each output time and its torque held over the
-        interval; "rk4" or "adaptive" only; the trajectory's ``control``
+        interval; "rk4", "adaptive" or "implicit"; the trajectory's ``control``
         holds its target, reference and flags), or a callable
         ``tau(t, q, qd) -> (6,)`` of the time [s] and the state, sampled and
         held the same way (a digital controller running at 1/dt, or at
