@@ -3,7 +3,8 @@
 Its order against a tight DOP853 reference (fixed steps, forced by breakpoints
 on a uniform grid), its accuracy at the live engine's tolerances against
 fixed-step RK4, its step count at the stiff corner of the live input box
-against DP5(4)'s, its status codes and its dense output.
+against DP5(4)'s, its status codes and its dense output, and how its Jacobian
+depends on the torque (why a closed loop takes a fresh one at every step).
 """
 
 from __future__ import annotations
@@ -233,3 +234,40 @@ def test_the_engine_probes_rodas4_when_dp54_is_costly_but_not_while_it_compiles(
         ic.IMPLICIT_COMPILING.clear()
     choice.update(ic.IMPLICIT, rhs=2_000, steps=100, advanced=0.01, t=0.02)  # the probe wins
     assert choice.current == ic.IMPLICIT
+
+
+def test_the_jacobian_depends_on_the_torque_through_m_inverse(preset):
+    """Why a closed loop cannot keep one Jacobian across its samples for free: q'' = M(q)^-1 (tau - ...),
+    so a torque change dtau changes d q''/dq_l by -M^-1 (dM/dq_l) M^-1 dtau, and d q''/dq' not at all.
+    `rate_jacobian` (forward differences) against that, dM/dq from `mass_matrix_derivatives` (complex
+    step, an independent route)."""
+    from octarm_app.core.model import mass_matrix, mass_matrix_derivatives
+    from octarm_app.core.schedule import constant_table
+
+    params = preset.params
+    pvec = params.to_vector()
+    y = np.array([0.3, 0.25, 0.2, 1.0, -2.0, 3.0, 0.1, 0.0, -0.1, 0.5, 0.2, -0.3])
+    tau_a = np.array([0.1, -0.2, 0.3, 1e-3, -2e-3, 1e-3])
+    dtau = np.array([0.5, 0.3, -0.4, 2e-3, 1e-3, -1e-3])
+
+    def jacobian(tau):
+        table = constant_table(tau)
+        f0, yp, fp = np.empty(12), np.empty(12), np.empty(12)
+        scratch = (np.empty(6), np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6))
+        assert ki.state_rate(0.0, y, pvec, table, False, scratch[0], f0, *scratch[1:])
+        jac = np.empty((6, 12))
+        assert kim.rate_jacobian(0.0, y, f0, pvec, table, jac, yp, fp, *scratch)
+        return jac
+
+    jac_a = jacobian(tau_a)
+    change = jacobian(tau_a + dtau) - jac_a
+    m_inv = np.linalg.inv(mass_matrix(y[:6], params))
+    dM = mass_matrix_derivatives(y[:6], params)
+    expected = np.stack([-m_inv @ dM[l] @ m_inv @ dtau for l in range(6)], axis=1)
+    # Forward differences with steps of sqrt(eps) |y_j| round to about sqrt(eps) = 1.5e-8 of the
+    # Jacobian's largest entries (measured 0.4e-8 on the q block, 1.8e-8 on the q' block's zero):
+    # 1e-7 of them, which is 5e-5 of the expected change (a wrong formula misses by all of it).
+    noise = 1e-7 * np.abs(jac_a).max()
+    assert np.abs(expected).max() > 1e4 * noise
+    np.testing.assert_allclose(change[:, :6], expected, rtol=0, atol=noise)
+    np.testing.assert_allclose(change[:, 6:], 0.0, rtol=0, atol=noise)
