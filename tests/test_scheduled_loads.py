@@ -130,18 +130,20 @@ def test_the_csv_records_the_force_in_effect_at_each_sample():
     assert np.all(table[:, columns.index("load1_fz")] == 0.0)
 
 
-def test_the_closed_loop_applies_the_scheduled_forces():
-    """Joint PD holding the rest pose against a ramped tip load: the same run as with the ramp's final
-    value held constant from t = 1 s, in two pieces."""
+@pytest.mark.parametrize("method", ["rk4", "adaptive", "implicit"])
+def test_the_closed_loop_applies_the_scheduled_forces(method):
+    """Joint PD holding the rest pose against a tip load scheduled as one constant segment: the same
+    bits as with the constant force (the held-torque table carries the load's rows), and not the
+    unloaded run."""
     law = Controller(kind="joint_pd", q_target=tuple(Q0), omega=20.0)
     held = ARM.replace(
         loads=(PointForce(schedule=((), (Segment("constant", -2.0, start=0.0, end=np.inf),))),)
     )
-    a = simulate(held, tau=law, q0=Q0, t_end=1.0, dt=0.001, method="rk4")
+    a = simulate(held, tau=law, q0=Q0, t_end=1.0, dt=0.001, method=method)
     b = simulate(ARM.replace(loads=(PointForce(force=(0.0, -2.0)),)), tau=law, q0=Q0, t_end=1.0, dt=0.001,
-                 method="rk4")  # fmt: skip
+                 method=method)  # fmt: skip
     assert np.array_equal(a.q, b.q)
-    free = simulate(ARM, tau=law, q0=Q0, t_end=1.0, dt=0.001, method="rk4")
+    free = simulate(ARM, tau=law, q0=Q0, t_end=1.0, dt=0.001, method=method)
     assert np.max(np.abs(a.q - free.q)) > 1e-3  # the load acted
 
 

@@ -86,7 +86,10 @@ def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True, i
 
 
 def _run_implicit(engine: SimEngine) -> None:
-    engine._state.integrator.current = IMPLICIT  # Rodas4: the engine switches to it when stiff
+    # Rodas4, fixed for this engine alone: a live engine runs DP5(4) while IMPLICIT_COMPILING is set,
+    # and so would this one if it chose (its ticks would compile nothing).
+    choice = engine._state.integrator
+    choice.fixed = choice.current = IMPLICIT
     engine._apply(Step(2 * PHYSICS_DT))
 
 
