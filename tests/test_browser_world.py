@@ -1,4 +1,5 @@
-"""End to end in real headless Chromium: click the arm, drag the pull's handle, the tip follows; release.
+"""End to end in real headless Chromium: click the arm, drag the pull's handle, the tip follows; release
+(held: with the World folder's button; not held: by letting go of the handle).
 
 The click is a real mouse click on the arm's last section (found in a
 screenshot by its colour), so the whole path is exercised: three.js raycast
@@ -64,6 +65,8 @@ def test_clicking_the_arm_and_dragging_the_handle_pulls_the_tip(browser, running
     page = open_app(browser, running_app)
     for note in page.locator("button[aria-label='Close']").all():  # the "software WebGL" notice
         note.click()
+    page.get_by_text("World", exact=True).click()
+    page.get_by_label("hold pull on release").check()  # the pull stays after the drag: check it, then end it
     time.sleep(2.0)  # the arm settles under the default inputs
     x, y = near_tip(page, tmp_path / "arm.png")
     tip_before = backbone_points(page)[-1]
@@ -101,8 +104,26 @@ def test_clicking_the_arm_and_dragging_the_handle_pulls_the_tip(browser, running
     assert moved[1] > 0.03, f"the tip did not rise toward the anchor: moved {moved}"
     assert "section 3 u =" in page.inner_text("body")  # the readouts' pull row
 
-    page.get_by_text("World", exact=True).click()
     page.get_by_role("button", name="release pull").click()
+    page.wait_for_function(
+        "window.__viserSceneTree.getState()['/world/pull']?.visibility === false", timeout=10_000
+    )
+
+    # Without the hold, letting go of the handle ends the pull (as a grab in MuJoCo's viewer).
+    page.get_by_label("hold pull on release").uncheck()
+    time.sleep(3.0)  # the arm springs back
+    page.mouse.click(*near_tip(page, tmp_path / "arm2.png"))
+    page.wait_for_function(
+        "window.__viserSceneTree.getState()['/world/pull']?.visibility === true", timeout=20_000
+    )
+    time.sleep(1.0)
+    hx, hy = plane_handle_centre(page, tmp_path / "handle2.png")
+    page.mouse.move(hx, hy)
+    page.mouse.down()
+    for i in range(1, 6):
+        page.mouse.move(hx - 5 * i, hy - 6 * i)
+        time.sleep(0.05)
+    page.mouse.up()
     page.wait_for_function(
         "window.__viserSceneTree.getState()['/world/pull']?.visibility === false", timeout=10_000
     )

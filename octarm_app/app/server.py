@@ -103,7 +103,9 @@ class ArmApp:
         self.target = TargetControl(server, self.controls.post_from, self.controls.notify)
         self.runs = RunsPanel(server, engine, self.controls.post_from, self.controls.notify)
         self.world_panel = WorldPanel(server, engine, self.controls)
-        self.world = WorldView(server, engine, self.controls.post_from, self.controls.notify)
+        self.world = WorldView(
+            server, engine, self.controls.post_from, self.controls.notify, lambda: self.world_panel.hold.value
+        )
         gui = server.gui
         with gui.add_folder("Readouts"):
             self.readouts = gui.add_markdown(format_readouts(snap))

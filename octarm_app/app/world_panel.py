@@ -5,7 +5,8 @@ and bound like the other folders' (`ControlPanel.slider`: the engine is the
 truth, a browser's edit only posts a command). The buttons post the whole
 obstacles tuple with one obstacle added (placed clear of the arm by
 `live.world.clear_obstacle`) or the last one removed; "release pull" posts
-`EndPull`. Obstacles are moved by their gizmos in the scene and the arm is
+`EndPull`, and "hold pull on release" (a view setting, not an engine input)
+says whether letting go of the pull's handle ends the pull (`world_view`). Obstacles are moved by their gizmos in the scene and the arm is
 grabbed by a click on it (`world_view`).
 """
 
@@ -68,6 +69,12 @@ class WorldPanel:
             ]
             self.pull_stiffness = controls.slider(
                 PULL_STIFFNESS, lambda s: s.pull_stiffness, lambda v: eng.SetPullStiffness(v)
+            )
+            self.hold = gui.add_checkbox(
+                "hold pull on release",
+                False,
+                hint="off: letting go of the pull's handle ends the pull; on: it keeps pulling until "
+                "'release pull'",
             )
             self.release = gui.add_button("release pull")
             self.release.on_click(guarded(self._on_release))

@@ -15,8 +15,9 @@ long per newton; the engine computes them (`live.world`), the view only draws.
 The pull: a click on the live arm's tube gives a ray; where it crosses the
 motion plane the engine's geometry (`live.world.nearest_point`) finds the
 nearest material point, and a `StartPull` there shows a handle (a gizmo) at
-the anchor; dragging it posts `MovePull`, the World folder's "release pull"
-posts `EndPull`. Every pose a browser sends for these gizmos passes
+the anchor; dragging it posts `MovePull`, and letting go of it posts `EndPull`
+(unless the World folder's "hold pull on release" is ticked: then its
+"release pull" does). Every pose a browser sends for these gizmos passes
 `firewall.install_pose_filter` first (finite, within the declared ranges,
 projected onto the plane), and a click's ray is checked before use.
 """
@@ -95,8 +96,16 @@ def _arrow(start: tuple[float, float], force: tuple[float, float]) -> np.ndarray
 class WorldView:
     """Obstacles, contact arrows and the pull's handle; ``post(event, command)`` sends a command."""
 
-    def __init__(self, server: viser.ViserServer, engine: eng.SimEngine, post: Callable, notify: Callable):
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        engine: eng.SimEngine,
+        post: Callable,
+        notify: Callable,
+        hold_pull: Callable[[], bool] = lambda: False,
+    ) -> None:
         self._server = server
+        self._hold_pull = hold_pull  # False: the end of a drag of the pull's handle ends the pull
         self._engine = engine
         self._post = post
         self._notify = notify
@@ -183,6 +192,9 @@ class WorldView:
         if event.client is None:
             return
         self._dragged_at[PULL_GIZMO] = time.monotonic()
+        if getattr(event, "phase", "update") == "end" and not self._hold_pull():
+            self._post(event, eng.EndPull())  # let go: as a grab in MuJoCo's viewer ends
+            return
         x, _, z = (float(v) for v in event.target.position)
         try:
             command = eng.MovePull(x, z)
