@@ -7,6 +7,7 @@ import gzip
 import hashlib
 import io
 import json
+import math
 import os
 import types
 import zipfile
@@ -244,11 +245,15 @@ def test_interrupted_csv_write_keeps_csv_and_sidecar_consistent(traj, tmp_path, 
 # --------------------------------------------------------------------------- streaming writer
 
 
-def _savetxt_bytes(table) -> bytes:
-    """The reference: what np.savetxt writes for a table (the format's definition)."""
-    buf = io.StringIO()
-    np.savetxt(buf, table, fmt="%.17g", delimiter=",", header=",".join(EXPECTED_COLUMNS), comments="")
-    return buf.getvalue().encode()
+def _reference_bytes(table) -> bytes:
+    """The whole CSV of a table in one piece: what the streaming paths must reproduce chunk by chunk."""
+    return tcsv.csv_header() + tcsv.format_rows(table)
+
+
+def _significant_digits(field: str) -> int:
+    """Significant digits of a decimal written as text ("-1.50e-3" -> 2, "0.0012" -> 2, "-0" -> 1)."""
+    mantissa = field.lstrip("+-").lower().split("e")[0].replace(".", "").lstrip("0").rstrip("0")
+    return max(len(mantissa), 1)
 
 
 def _awkward_table(n=500, seed=7):
@@ -266,21 +271,37 @@ def _awkward_table(n=500, seed=7):
     return table
 
 
-def test_header_and_rows_are_byte_identical_to_savetxt():
+def test_every_number_reads_back_to_the_same_float64_in_its_shortest_decimal():
+    """The format's definition: each field, read by Python's float(), is the table's value bit for bit
+    (the sign of zero, NaN, infinities, subnormals included), with no more significant digits than
+    repr() needs (the shortest decimal that round-trips); plain commas and line ends."""
     table = _awkward_table()
     assert np.signbit(table[0, 0]) and table[0, 0] == 0.0  # a negative zero is in it
-    reference = _savetxt_bytes(table)
     assert tcsv.csv_header() == (",".join(EXPECTED_COLUMNS) + "\n").encode()
-    assert tcsv.csv_header() + tcsv.format_rows(table) == reference
-    assert reference.splitlines()[1].split(b",")[0] == b"-0"
+    text = tcsv.format_rows(table).decode("ascii")
+    assert text.endswith("\n") and '"' not in text
+    rows = [line.split(",") for line in text[:-1].split("\n")]
+    assert len(rows) == table.shape[0] and {len(r) for r in rows} == {table.shape[1]}
+    back = np.array([[float(x) for x in row] for row in rows])
+    assert np.array_equal(back.view(np.uint64)[~np.isnan(back)], table.view(np.uint64)[~np.isnan(table)])
+    assert np.array_equal(np.isnan(back), np.isnan(table))
+    for row, values in zip(rows, table.tolist()):
+        for field, x in zip(row, values):
+            if math.isfinite(x):
+                assert _significant_digits(field) <= _significant_digits(repr(x)), (field, repr(x))
+    assert rows[0][0] == "-0"
     # non-contiguous views and slices format like copies
-    assert tcsv.format_rows(np.asfortranarray(table)[5:9]) == _savetxt_bytes(table[5:9]).split(b"\n", 1)[1]
+    assert tcsv.format_rows(np.asfortranarray(table)[5:9]) == tcsv.format_rows(table[5:9].copy())
+    assert tcsv.format_rows(table[:9]) + tcsv.format_rows(table[9:]) == tcsv.format_rows(table)
 
 
-def test_csv_bytes_is_savetxt_of_the_trajectory_table(traj):
+def test_csv_bytes_is_the_header_and_rows_of_the_trajectory_table(traj):
     columns = _expected_arrays(traj)
     table = np.column_stack([columns[name] for name in EXPECTED_COLUMNS])
-    assert tcsv.csv_bytes(traj) == _savetxt_bytes(table)
+    data = tcsv.csv_bytes(traj)
+    assert data == _reference_bytes(table)
+    back = np.loadtxt(io.BytesIO(data), delimiter=",", skiprows=1)
+    assert np.array_equal(back, table)
 
 
 def test_format_rows_of_no_rows_and_bad_shapes():
@@ -304,7 +325,7 @@ def _chunks_of(table, sizes):
 @pytest.mark.parametrize("sizes", [[500], [1, 0, 2, 97, 400], [250, 250]])
 def test_write_csv_stream_returns_rows_and_sha256_of_what_it_wrote(sizes):
     table = _awkward_table()
-    reference = _savetxt_bytes(table)
+    reference = _reference_bytes(table)
     buf = io.BytesIO()
     rows, sha = tcsv.write_csv_stream(_chunks_of(table, sizes), buf)
     assert buf.getvalue() == reference
@@ -334,12 +355,12 @@ def test_write_csv_stream_writes_each_chunk_before_taking_the_next():
             yield table[10 * k : 10 * k + 10]
 
     rows, _ = tcsv.write_csv_stream(chunks(), Sink())
-    assert rows == 40 and b"".join(written) == _savetxt_bytes(table)
+    assert rows == 40 and b"".join(written) == _reference_bytes(table)
 
 
 def test_write_csv_stream_into_gzip_and_zip_hashes_the_uncompressed_bytes():
     table = _awkward_table(n=200)
-    reference = _savetxt_bytes(table)
+    reference = _reference_bytes(table)
     gz_buf = io.BytesIO()
     with gzip.GzipFile(fileobj=gz_buf, mode="wb") as gz:
         rows, sha = tcsv.write_csv_stream(_chunks_of(table, [64, 64, 72]), gz)
@@ -354,7 +375,7 @@ def test_write_csv_stream_into_gzip_and_zip_hashes_the_uncompressed_bytes():
 
 
 def test_csv_digest_counts_complete_data_rows_fed_in_any_pieces():
-    data = _savetxt_bytes(_awkward_table(n=30))
+    data = _reference_bytes(_awkward_table(n=30))
     digest = tcsv.CsvDigest()
     for a in range(0, len(data), 7):
         digest.update(data[a : a + 7])

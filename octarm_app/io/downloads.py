@@ -4,11 +4,11 @@ Both are built from row chunks (the engine's `SimEngine.export`) and streamed:
 `csv_gz_stream` and `run_zip_stream` yield the compressed file piece by piece,
 so neither the CSV nor the compressed file ever exists in memory as a whole
 (the extra memory of a download is a few chunks), and the first bytes reach
-the browser while the last rows are still being formatted. Formatting the
-numbers holds the GIL; compressing and hashing do not, so a second thread
-formats the next chunks while the caller's compresses, hashes and sends the
-last ones (`formatted_pieces`): on two cores a download takes about as long as
-formatting alone. gzip level 1 is used because it is several times faster than
+the browser while the last rows are still being formatted. Formatting (Arrow's
+CSV writer), compressing and hashing all run without the GIL, so a second
+thread formats the next chunks while the caller's compresses, hashes and sends
+the last ones (`formatted_pieces`), and the server's other threads run
+meanwhile. gzip level 1 is used because it is several times faster than
 the default level for a few percent of size. pandas (`read_csv`) and numpy
 (`loadtxt`, `genfromtxt`) read a ``.csv.gz`` with no options; the zip holds
 ``NAME.csv`` and ``NAME.json`` (the same sidecar as `octarm-app simulate`

@@ -1,11 +1,11 @@
 """The trajectory CSV format and its JSON sidecar (README, "CSV format").
 
 One header row of plain column names, then one row per sample, every number
-written with 17 significant digits (``%.17g``) so that float64 values
-round-trip exactly; ``\\n`` line ends. The bytes are exactly those of
-``np.savetxt(f, table, fmt="%.17g", delimiter=",", header=",".join(COLUMNS),
-comments="")``, produced about ten times faster and in chunks, so a long
-trajectory streams to a file (plain, gzip or a zip entry) in bounded memory.
+written as the shortest decimal that reads back as the same float64 (so values
+round-trip exactly: ``0.1``, ``-0``, ``5e-324``, ``1.2345678901234568e+17``,
+``nan``, ``inf``); ``\\n`` line ends. Rows are formatted by Arrow's CSV writer
+(`format_rows`) in chunks, so a long trajectory streams to a file (plain, gzip
+or a zip entry) in bounded memory.
 
 The sidecar (``out.csv`` -> ``out.json``; ``out.csv.gz`` -> ``out.json`` too)
 records how the run was made and, under ``"csv"``, the CSV's file name, its
@@ -32,6 +32,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pa_csv
 
 # No import cycle: octarm_app/__init__ never imports this module, so the
 # package (and its __version__) is complete before this line runs.
@@ -57,7 +59,6 @@ UNITS = dict(zip(CONTROLLED_COLUMNS, SAMPLE_UNITS + CONTROL_UNITS))
 
 CHUNK_ROWS = 8192  # rows formatted at a time when streaming (about 4 MB of text)
 _READ_BLOCK = 1 << 20  # [bytes] read at a time when verifying
-_ROW_FORMATS = {len(c): ",".join(["%.17g"] * len(c)) + "\n" for c in (COLUMNS, CONTROLLED_COLUMNS)}
 
 
 PULL_COLUMNS = (("pull_fx", "N"), ("pull_fz", "N"))  # the live app's pull: its force on the arm
@@ -106,19 +107,29 @@ def csv_header(columns: tuple[str, ...] = COLUMNS) -> bytes:
     return (",".join(columns) + "\n").encode("ascii")
 
 
+_WRITE_OPTIONS = pa_csv.WriteOptions(include_header=False, quoting_style="none", batch_size=CHUNK_ROWS)
+
+
 def format_rows(table: np.ndarray) -> bytes:
     """The data rows of a (n, len(COLUMNS)) table, or wider (`CONTROLLED_COLUMNS`, `world_columns`), as the
-    CSV holds them."""
+    CSV holds them: each number the shortest decimal that reads back as the same float64.
+
+    Arrow's CSV writer formats them, in C++ and without holding the GIL (about three times faster
+    than Python's formatting, and the server's other threads run meanwhile).
+    """
     table = np.asarray(table)
     if table.ndim != 2 or table.shape[1] < len(COLUMNS):
         raise ValueError(f"table must have shape (n, >= {len(COLUMNS)}), got {table.shape}")
-    row_format = _ROW_FORMATS.get(table.shape[1]) or ",".join(["%.17g"] * table.shape[1]) + "\n"
     if table.dtype.kind not in "fiub":
         raise ValueError(f"table must hold real numbers, got dtype {table.dtype}")
-    # `tolist` of float64 gives Python floats, which "%.17g" formats exactly as
-    # np.savetxt's np.float64 values (other real dtypes: as savetxt, via float()).
+    if table.shape[0] == 0:
+        return b""
     table = table.astype(np.float64, copy=False)
-    return "".join(map(row_format.__mod__, map(tuple, table.tolist()))).encode("ascii")
+    columns = [pa.array(table[:, j]) for j in range(table.shape[1])]  # NaN stays NaN (not null)
+    sink = pa.BufferOutputStream()
+    pa_csv.write_csv(pa.Table.from_arrays(columns, names=[str(j) for j in range(len(columns))]), sink,
+                     _WRITE_OPTIONS)  # fmt: skip
+    return sink.getvalue().to_pybytes()
 
 
 class CsvDigest:
