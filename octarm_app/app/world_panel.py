@@ -6,8 +6,9 @@ truth, a browser's edit only posts a command). The buttons post the whole
 obstacles tuple with one obstacle added (placed clear of the arm by
 `live.world.clear_obstacle`) or the last one removed; "release pull" posts
 `EndPull`, and "hold pull on release" (a view setting, not an engine input)
-says whether letting go of the pull's handle ends the pull (`world_view`). Obstacles are moved by their gizmos in the scene and the arm is
-grabbed by a click on it (`world_view`).
+says whether letting go of the pull's handle ends the pull. Obstacles are
+moved by their gizmos in the scene and the arm is grabbed by a click on it
+(`world_view`).
 """
 
 from __future__ import annotations
