@@ -190,9 +190,17 @@ def download_table(pw) -> str:
             page.wait_for_function(DRAWN, timeout=60_000)
             out = Path(tempfile.mkdtemp(prefix="octarm-download-")) / "octarm_trajectory.csv.gz"
 
+            # A mouse click where the button is, as a user's: a locator's click() first waits until
+            # the button's box is the same over two animation frames, which took up to 5 s here while
+            # the page re-rendered under load (the wait is Playwright's, not the app's).
+            button = page.get_by_role("button", name="Download CSV (.csv.gz)")
+            button.scroll_into_view_if_needed()
+            box = button.bounding_box()
+            assert box is not None
+
             def click_to_disk() -> int:
                 with page.expect_download(timeout=120_000) as info:
-                    page.get_by_role("button", name="Download CSV (.csv.gz)").click()
+                    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
                 info.value.save_as(out)
                 return out.stat().st_size
 
