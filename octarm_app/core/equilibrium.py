@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from .arguments import check_configuration, vector6
 from .linearization import check_params, static_stiffness_of, term_jacobians
@@ -130,6 +129,8 @@ def equilibrium(params: ArmParams, tau, q_guess=None) -> Equilibrium:
         nonlocal evaluations
         evaluations += 1
         return _static(x, tau, params)[1]
+
+    import scipy.optimize  # here, not at the top: the app's start (and most runs) never need it (0.3 s)
 
     lower = np.concatenate([np.full(3, params.min_length), np.full(3, -np.inf)])
     r, Ks, scale = _static(q, tau, params)

@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from ..kernels.linearize import terms_jacobians
 from ..kernels.world import load_stiffness
@@ -139,6 +138,8 @@ def linearize(params: ArmParams, q, qd, tau) -> StateSpace:
         If an argument is not 6 finite numbers (the message names it), a
         length is not above ``params.min_length``, or M(q) is not positive definite.
     """
+    import scipy.linalg  # here, not at the top: the app's start never needs it
+
     params = check_params(params)
     q = check_configuration(q, params.min_length)
     qd = vector6("qd", qd)

@@ -14,8 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 
 from .arguments import check_configuration
 from .equilibrium import MARGINAL_RTOL
@@ -91,6 +89,8 @@ def _pair_poles(
     for proportional damping); `scipy.optimize.linear_sum_assignment` picks the
     pairing that maximises the total projection.
     """
+    import scipy.optimize  # here, not at the top: the app's start never needs it (0.3 s)
+
     vq = vectors[:6]
     norms = np.sqrt(np.abs(np.einsum("aj,ab,bj->j", vq.conj(), M, vq)))
     projection = np.abs(shapes.T @ M @ vq) / np.where(norms > 0, norms, 1.0)  # (6 modes, 12 eigenvalues)
@@ -129,6 +129,8 @@ def modes(params: ArmParams, q) -> Modes:
     ValueError
         If ``q`` is not 6 finite numbers with lengths above ``params.min_length``.
     """
+    import scipy.linalg  # here, not at the top: the app's start never needs it
+
     params = check_params(params)
     q = check_configuration(q, params.min_length)
     jac = term_jacobians(q, np.zeros(6), params)

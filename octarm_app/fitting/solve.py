@@ -19,7 +19,6 @@ from typing import Literal
 
 import numba
 import numpy as np
-from scipy.optimize import least_squares
 from tqdm import tqdm
 
 from ..core.loads import scheduled_inputs
@@ -166,6 +165,8 @@ def fit(
         except RuntimeError as exc:
             raise FitError(f"the Jacobian cannot be computed: {exc}") from None
         return jac * scales
+
+    from scipy.optimize import least_squares  # here, not at the top: the app's start imports this module
 
     interruption: BaseException | None = None
     message, converged = "", False

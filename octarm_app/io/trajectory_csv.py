@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import gzip
-import hashlib
 import io
 import json
 import os
@@ -32,8 +31,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pa_csv
 
 # No import cycle: octarm_app/__init__ never imports this module, so the
 # package (and its __version__) is complete before this line runs.
@@ -44,6 +41,10 @@ from ..kernels.layout import CONTROL_COLUMNS, CONTROL_UNITS, SAMPLE_COLUMNS, SAM
 from ..kernels.world import load_forces_at, world_outputs
 from .atomic_files import TempFile, renamed_into_place
 from .atomic_files import atomic_write_bytes as atomic_write_bytes  # where the command line has it
+from .csv_rows import CHUNK_ROWS as CHUNK_ROWS  # the rows' bytes, where the format's other parts are
+from .csv_rows import CsvDigest as CsvDigest
+from .csv_rows import csv_header as csv_header
+from .csv_rows import format_rows as format_rows
 
 if TYPE_CHECKING:
     from _typeshed import SupportsWrite
@@ -57,7 +58,6 @@ COLUMNS = SAMPLE_COLUMNS  # the recorder's sample columns, in its order
 CONTROLLED_COLUMNS = SAMPLE_COLUMNS + CONTROL_COLUMNS
 UNITS = dict(zip(CONTROLLED_COLUMNS, SAMPLE_UNITS + CONTROL_UNITS))
 
-CHUNK_ROWS = 8192  # rows formatted at a time when streaming (about 4 MB of text)
 _READ_BLOCK = 1 << 20  # [bytes] read at a time when verifying
 
 
@@ -100,61 +100,6 @@ def columns_for(width: int) -> tuple[str, ...]:
         if width == len(columns):
             return columns
     raise ValueError(f"a table must have {len(COLUMNS)} or {len(CONTROLLED_COLUMNS)} columns, got {width}")
-
-
-def csv_header(columns: tuple[str, ...] = COLUMNS) -> bytes:
-    """The header line (column names joined by commas) with its line end."""
-    return (",".join(columns) + "\n").encode("ascii")
-
-
-_WRITE_OPTIONS = pa_csv.WriteOptions(include_header=False, quoting_style="none", batch_size=CHUNK_ROWS)
-
-
-def format_rows(table: np.ndarray) -> bytes:
-    """The data rows of a (n, len(COLUMNS)) table, or wider (`CONTROLLED_COLUMNS`, `world_columns`), as the
-    CSV holds them: each number the shortest decimal that reads back as the same float64.
-
-    Arrow's CSV writer formats them, in C++ and without holding the GIL (about three times faster
-    than Python's formatting, and the server's other threads run meanwhile).
-    """
-    table = np.asarray(table)
-    if table.ndim != 2 or table.shape[1] < len(COLUMNS):
-        raise ValueError(f"table must have shape (n, >= {len(COLUMNS)}), got {table.shape}")
-    if table.dtype.kind not in "fiub":
-        raise ValueError(f"table must hold real numbers, got dtype {table.dtype}")
-    if table.shape[0] == 0:
-        return b""
-    table = table.astype(np.float64, copy=False)
-    columns = [pa.array(table[:, j]) for j in range(table.shape[1])]  # NaN stays NaN (not null)
-    sink = pa.BufferOutputStream()
-    pa_csv.write_csv(pa.Table.from_arrays(columns, names=[str(j) for j in range(len(columns))]), sink,
-                     _WRITE_OPTIONS)  # fmt: skip
-    return sink.getvalue().to_pybytes()
-
-
-class CsvDigest:
-    """SHA-256 and data-row count of a CSV's bytes, fed in order with `update`.
-
-    The first line is the header; ``rows`` counts the complete lines after it
-    (a last line without its line end is not counted).
-    """
-
-    def __init__(self) -> None:
-        self._sha = hashlib.sha256()
-        self._line_ends = 0
-        self.size = 0  # bytes fed
-
-    def update(self, data: bytes) -> None:
-        self._sha.update(data)
-        self._line_ends += data.count(b"\n")
-        self.size += len(data)
-
-    @property
-    def rows(self) -> int:
-        return max(self._line_ends - 1, 0)
-
-    def hexdigest(self) -> str:
-        return self._sha.hexdigest()
 
 
 def write_csv_stream(
