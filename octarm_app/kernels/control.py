@@ -44,6 +44,7 @@ from .implicit import (
     COUNT_JACOBIANS,
     COUNT_REJECTED,
     COUNT_RHS,
+    ros_finish,
     ros_step,
 )
 from .integrators import dp54_advance, rk4_integrate, state_rate, state_status
@@ -98,8 +99,6 @@ from .layout import (
     S_T_SAT,
     STATUS_NOT_SPD,
     STATUS_OK,
-    STATUS_STEP_BUDGET,
-    STATUS_STEP_COLLAPSE,
     TARGET_CIRCLE,
     TARGET_JOINT,
 )
@@ -422,6 +421,19 @@ def control_torque(t, y, pvec, cvec, cstate, tau, row):
     return (FLAG_SATURATED if saturated else 0) | (FLAG_OUT_OF_REACH if out_of_reach else 0)
 
 
+@inlined_kernel
+def _held_rows(held):
+    """Rows 0-5 of the held-torque table: channel j constant for all time, its value set per step (the
+    rows after them, a scheduled force's, are the caller's)."""
+    for j in range(N_DOF):
+        for c in range(N_COLS):
+            held[j, c] = 0.0
+        held[j, COL_CHANNEL] = j
+        held[j, COL_KIND] = KIND_CONSTANT
+        held[j, COL_START] = -np.inf
+        held[j, COL_END] = np.inf
+
+
 METHOD_RK4 = 0
 METHOD_DP54 = 1
 METHOD_IMPLICIT = 2  # Rodas4: its own kernel, `controlled_advance_implicit`
@@ -451,13 +463,7 @@ def controlled_advance(
     Returns (samples written, status).
     """
     n_out = t_grid.shape[0]
-    for j in range(N_DOF):
-        for c in range(N_COLS):
-            held[j, c] = 0.0
-        held[j, COL_CHANNEL] = j
-        held[j, COL_KIND] = KIND_CONSTANT
-        held[j, COL_START] = -np.inf
-        held[j, COL_END] = np.inf
+    _held_rows(held)
     no_breaks = np.empty(0)
     piece_y = np.empty((2, N_STATE))
     piece_tau = np.empty((2, N_DOF))
@@ -566,13 +572,7 @@ def controlled_advance_implicit(
     method being safe where the arm is stiff.
     """
     n_out = t_grid.shape[0]
-    for j in range(N_DOF):
-        for c in range(N_COLS):
-            held[j, c] = 0.0
-        held[j, COL_CHANNEL] = j
-        held[j, COL_KIND] = KIND_CONSTANT
-        held[j, COL_START] = -np.inf
-        held[j, COL_END] = np.inf
+    _held_rows(held)
     no_breaks = np.empty(0)
     clock, counts, y = walk[0], walk[1], walk[2]
     counts[COUNT_ACCEPTED] = counts[COUNT_REJECTED] = counts[COUNT_RHS] = counts[COUNT_JACOBIANS] = 0
@@ -612,13 +612,5 @@ def controlled_advance_implicit(
         control_torque(t_grid[n_out - 1], y_hold, pvec, cvec, cstate, tau, out_ctrl[n_out - 1])
         for j in range(N_DOF):
             out_tau[n_out - 1, j] = tau[j]
-    stats[0] = counts[COUNT_ACCEPTED]
-    stats[1] = counts[COUNT_REJECTED]
-    stats[2] = counts[COUNT_RHS]
-    stats[3] = counts[COUNT_JACOBIANS]
-    if status in (STATUS_OK, STATUS_STEP_BUDGET, STATUS_STEP_COLLAPSE):  # the walk is valid
-        step_io[0] = clock[CLOCK_STEP_NEXT]
-        last[0] = clock[CLOCK_T]
-        for j in range(N_STATE):
-            last[1 + j] = y[j]
+    ros_finish(walk, status, stats, step_io, last)
     return written, status

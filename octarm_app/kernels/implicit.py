@@ -495,7 +495,6 @@ def ros_advance(
     `ros_step` (0: a fresh Jacobian every step). Returns (samples written, status).
     """
     walk = ros_walk()
-    clock, counts, y = walk[0], walk[1], walk[2]
     status = ros_start(y0, t_out, breaks, pvec, table, step_io[0], out_y, out_tau, walk)
     written = 1
     if status == STATUS_OK:
@@ -503,13 +502,22 @@ def ros_advance(
             t_out, 1, t_out.shape[0], breaks, pvec, table, rtol, atol, h_min, max_steps, reuse,
             out_y, out_tau, walk,
         )  # fmt: skip
+    ros_finish(walk, status, stats, step_io, last)
+    return written, status
+
+
+@inlined_kernel
+def ros_finish(walk, status, stats, step_io, last):
+    """A Rodas4 run's outputs from its walk: stats [accepted, rejected, right-hand sides(, Jacobians)],
+    and where the walk is valid (its status OK, or a budget or step-size stop) the next step to try
+    (step_io[0]) and the last accepted step's [t, y] (last)."""
+    clock, counts, y = walk[0], walk[1], walk[2]
     for c in range(min(stats.shape[0], 3)):
         stats[c] = counts[c]
     if stats.shape[0] > 3:
         stats[3] = counts[COUNT_JACOBIANS]
-    if status in (STATUS_OK, STATUS_STEP_BUDGET, STATUS_STEP_COLLAPSE):  # the walk is valid
+    if status in (STATUS_OK, STATUS_STEP_BUDGET, STATUS_STEP_COLLAPSE):
         step_io[0] = clock[CLOCK_STEP_NEXT]
         last[0] = clock[CLOCK_T]
         for j in range(N_STATE):
             last[1 + j] = y[j]
-    return written, status
