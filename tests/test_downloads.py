@@ -181,6 +181,14 @@ class FakeEvent:
         self.client = client
 
 
+
+def _buttons(engine) -> Downloads:
+    """The download buttons' logic on ``engine``, without a viser server (the websocket path)."""
+    downloads = Downloads.__new__(Downloads)
+    downloads._engine, downloads._files, downloads._busy = engine, None, threading.Lock()
+    downloads._notify = lambda *a: None
+    return downloads
+
 def test_a_session_that_used_a_controller_downloads_its_controller_columns(files):
     """The download writes the columns the recording has: after a controller ran, the target,
     reference and tip-error columns too (a narrower header would refuse the rows)."""
@@ -188,9 +196,7 @@ def test_a_session_that_used_a_controller_downloads_its_controller_columns(files
     engine._apply(eng.SetControlMode("tip_impedance"))
     engine._apply(eng.SetTarget(0.7, 0.2))
     engine._apply(eng.Step(0.2))
-    downloads = Downloads.__new__(Downloads)  # the buttons' logic without a viser server
-    downloads._engine, downloads._files, downloads._busy = engine, None, threading.Lock()
-    downloads._notify = lambda *a: None
+    downloads = _buttons(engine)
     client = FakeClient()
     downloads._send(FakeEvent(client), "x.csv.gz", "application/gzip", downloads._csv)
     ((_, data),) = client.sent
@@ -214,9 +220,7 @@ def test_a_session_with_a_world_downloads_its_world_columns_both_ways(files):
     engine._apply(eng.StartPull(2, 1.0, 0.6, 0.4))
     engine._apply(eng.Step(0.2))
     world = ["contact1_fx", "contact1_fz", "contact1_points", "pull_fx", "pull_fz"]
-    downloads = Downloads.__new__(Downloads)  # the buttons' logic without a viser server
-    downloads._engine, downloads._files, downloads._busy = engine, None, threading.Lock()
-    downloads._notify = lambda *a: None
+    downloads = _buttons(engine)
     client = FakeClient()
     downloads._send(FakeEvent(client), "x.csv.gz", "application/gzip", downloads._csv)
     ((_, data),) = client.sent
