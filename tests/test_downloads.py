@@ -181,13 +181,13 @@ class FakeEvent:
         self.client = client
 
 
-
 def _buttons(engine) -> Downloads:
     """The download buttons' logic on ``engine``, without a viser server (the websocket path)."""
     downloads = Downloads.__new__(Downloads)
     downloads._engine, downloads._files, downloads._busy = engine, None, threading.Lock()
     downloads._notify = lambda *a: None
     return downloads
+
 
 def test_a_session_that_used_a_controller_downloads_its_controller_columns(files):
     """The download writes the columns the recording has: after a controller ran, the target,
