@@ -61,19 +61,31 @@ def scene_props(page, name: str):
     return page.evaluate(f"window.__viserSceneTree.getState()['{name}']")
 
 
+def grab(page, path, tries: int = 3) -> None:
+    """Click the arm near its tip until the pull's handle shows: the arm still moves a little under the
+    default inputs, so a click aimed from one screenshot can miss the tube by the time it lands."""
+    shown = "window.__viserSceneTree.getState()['/world/pull']?.visibility === true"
+    for attempt in range(tries):
+        page.mouse.click(*near_tip(page, path))
+        try:
+            page.wait_for_function(shown, timeout=8_000)
+            return
+        except sync_api.TimeoutError:
+            if attempt == tries - 1:
+                raise
+
+
 def test_clicking_the_arm_and_dragging_the_handle_pulls_the_tip(browser, running_app, tmp_path):
     page = open_app(browser, running_app)
     for note in page.locator("button[aria-label='Close']").all():  # the "software WebGL" notice
         note.click()
-    page.get_by_text("World", exact=True).click()
+    world = page.get_by_text("World", exact=True)
+    world.click()
     page.get_by_label("hold pull on release").check()  # the pull stays after the drag: check it, then end it
+    world.click()  # folded again: the open folder would cover part of the scene the drag needs
     time.sleep(2.0)  # the arm settles under the default inputs
-    x, y = near_tip(page, tmp_path / "arm.png")
     tip_before = backbone_points(page)[-1]
-    page.mouse.click(x, y)
-    page.wait_for_function(
-        "window.__viserSceneTree.getState()['/world/pull']?.visibility === true", timeout=20_000
-    )
+    grab(page, tmp_path / "arm.png")
     page.wait_for_function("document.body.innerText.includes('section 3 u =')", timeout=10_000)
     time.sleep(1.0)
     hx, hy = plane_handle_centre(page, tmp_path / "handle.png")
@@ -85,7 +97,9 @@ def test_clicking_the_arm_and_dragging_the_handle_pulls_the_tip(browser, running
     page.mouse.up()
 
     def anchor() -> np.ndarray:
-        return np.asarray(scene_props(page, "/world/pull")["position"], dtype=float)[[0, 2]]
+        props = scene_props(page, "/world/pull")
+        assert "position" in props, f"the handle was never moved: {props}"
+        return np.asarray(props["position"], dtype=float)[[0, 2]]
 
     deadline = time.monotonic() + 20
     before = error = np.inf
@@ -104,6 +118,7 @@ def test_clicking_the_arm_and_dragging_the_handle_pulls_the_tip(browser, running
     assert moved[1] > 0.03, f"the tip did not rise toward the anchor: moved {moved}"
     assert "section 3 u =" in page.inner_text("body")  # the readouts' pull row
 
+    world.click()
     page.get_by_role("button", name="release pull").click()
     page.wait_for_function(
         "window.__viserSceneTree.getState()['/world/pull']?.visibility === false", timeout=10_000
@@ -111,11 +126,9 @@ def test_clicking_the_arm_and_dragging_the_handle_pulls_the_tip(browser, running
 
     # Without the hold, letting go of the handle ends the pull (as a grab in MuJoCo's viewer).
     page.get_by_label("hold pull on release").uncheck()
+    world.click()
     time.sleep(3.0)  # the arm springs back
-    page.mouse.click(*near_tip(page, tmp_path / "arm2.png"))
-    page.wait_for_function(
-        "window.__viserSceneTree.getState()['/world/pull']?.visibility === true", timeout=20_000
-    )
+    grab(page, tmp_path / "arm2.png")
     time.sleep(1.0)
     hx, hy = plane_handle_centre(page, tmp_path / "handle2.png")
     page.mouse.move(hx, hy)
