@@ -160,26 +160,41 @@ class PointForce:
         return {"at": list(self.at), "force": force}
 
 
+def load_schedule_table(loads: tuple[PointForce, ...]) -> np.ndarray:
+    """The schedule table of the scheduled point forces alone (no torque rows; 0 rows if none is)."""
+    rows = [row for r, load in enumerate(loads) for row in load.schedule_rows(r)]
+    return np.array(rows, dtype=float).reshape(len(rows), layout.N_COLS)
+
+
+def with_load_rows(table: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``table`` with the point forces' ``rows`` (`load_schedule_table`) after it, read-only as a
+    `Schedule`'s table is (the integrators are compiled for read-only tables); ``table`` itself if
+    there are none."""
+    if rows.shape[0] == 0:
+        return table
+    out = np.vstack([table.reshape(-1, layout.N_COLS), rows])
+    out.setflags(write=False)
+    return out
+
+
+def load_breakpoints(loads: tuple[PointForce, ...], t_end: float = math.inf) -> np.ndarray:
+    """Sorted times in (0, t_end) where a scheduled point force or its slope jumps [s]."""
+    times = [np.empty(0)] + [
+        Schedule((*load.schedule, (), (), (), ())).breakpoints(t_end)
+        for load in loads
+        if load.schedule is not None
+    ]
+    return np.unique(np.concatenate(times))
+
+
 def scheduled_inputs(
     table: np.ndarray, breaks: np.ndarray, loads: tuple[PointForce, ...], t_end: float = math.inf
 ) -> tuple[np.ndarray, np.ndarray]:
     """A run's schedule table and breakpoints [s] with the scheduled point forces' rows and breaks added.
 
-    Without a scheduled force ``table`` and ``breaks`` come back as they are. The table returned is
-    read-only, as a `Schedule`'s is (the integrators are compiled for read-only tables).
+    Without a scheduled force ``table`` and ``breaks`` come back as they are.
     """
-    rows = [row for r, load in enumerate(loads) for row in load.schedule_rows(r)]
-    if not rows:
+    rows = load_schedule_table(loads)
+    if rows.shape[0] == 0:
         return table, breaks
-    out = np.vstack([table.reshape(-1, layout.N_COLS), np.array(rows, dtype=float)])
-    out.setflags(write=False)
-    times = [breaks]
-    for load in loads:
-        if load.schedule is not None:
-            times.append(Schedule((*load.schedule, (), (), (), ())).breakpoints(t_end))
-    return out, np.unique(np.concatenate(times))
-
-
-def load_schedule_table(loads: tuple[PointForce, ...]) -> np.ndarray:
-    """The schedule table of the scheduled point forces alone (no torque rows; 0 rows if none is)."""
-    return scheduled_inputs(np.empty((0, layout.N_COLS)), np.empty(0), loads)[0]
+    return with_load_rows(table, rows), np.unique(np.concatenate([breaks, load_breakpoints(loads, t_end)]))

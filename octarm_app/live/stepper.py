@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.control import held_torque_table
-from ..core.loads import scheduled_inputs
+from ..core.loads import load_schedule_table, scheduled_inputs, with_load_rows
 from ..core.model import tip_pose
 from ..core.schedule import Schedule, constant_table
 from ..core.trajectory import describe_status
@@ -71,7 +71,7 @@ class Stepper:
         self._out_y = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_STATE))
         self._out_tau = np.empty((MAX_STEPS_PER_TICK + 1, 6))
         self._out_ctrl = np.empty((MAX_STEPS_PER_TICK + 1, layout.N_CONTROL_COLUMNS))
-        self._held = (None, *held_torque_table())  # (loads, table, read-only view): `_held_table`
+        self._held: tuple = (None, *held_torque_table(), load_schedule_table(()))  # `_held_for`
         self._stats = np.zeros(3, dtype=np.int64)
         self._last = np.empty(layout.N_STATE + 1)  # [t, y] of the integrator's last accepted step
         self._inputs_cache: tuple = (None, None, None)  # (key, schedule table, breakpoints)
@@ -200,7 +200,7 @@ class Stepper:
             j1 = min(n, j0 + every - step % every)
             got, status = advance(
                 out_y[j0].copy(), grid[j0 : j1 + 1], _NO_BREAKS, state.pvec,
-                scheduled_inputs(constant_table(tau), _NO_BREAKS, state.params.loads)[0],
+                with_load_rows(constant_table(tau), self._load_rows(state)),
                 LIVE_RTOL, LIVE_ATOL, step_io, h_min, budget - total[0] - total[1], out_y[j0:],
                 out_tau[j0:], self._stats, self._last,
             )  # fmt: skip
@@ -246,9 +246,17 @@ class Stepper:
 
     def _held_table(self, state: LiveState) -> tuple[np.ndarray, np.ndarray]:
         """The closed loop's held-torque scratch table and its view, with the scheduled point forces' rows."""
-        if self._held[0] != state.params.loads:
-            self._held = (state.params.loads, *held_torque_table(state.params.loads))
-        return self._held[1], self._held[2]
+        return self._held_for(state.params.loads)[1:3]
+
+    def _load_rows(self, state: LiveState) -> np.ndarray:
+        """The scheduled point forces' rows of a schedule table (`core.loads.load_schedule_table`)."""
+        return self._held_for(state.params.loads)[3]
+
+    def _held_for(self, loads: tuple) -> tuple:
+        """(loads, held table, its view, the loads' rows), rebuilt when the loads change."""
+        if self._held[0] != loads:
+            self._held = (loads, *held_torque_table(loads), load_schedule_table(loads))
+        return self._held
 
     def _input_table(self, state: LiveState) -> tuple[np.ndarray, np.ndarray]:
         """The schedule table the kernel evaluates, and its breakpoints (kept until the inputs change)."""

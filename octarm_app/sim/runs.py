@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..core.control import Controller, control_vector, held_torque_table, new_state
-from ..core.loads import PointForce, scheduled_inputs
+from ..core.loads import PointForce, load_breakpoints, load_schedule_table, with_load_rows
 from ..core.model import vector6
 from ..core.params import ArmParams
 from ..core.schedule import constant_table
@@ -143,13 +143,13 @@ def run_callable(
     """
     n = t_grid.shape[0]
     out_y, out_tau, stats = _outputs(n)
-    _, load_breaks = scheduled_inputs(constant_table(np.zeros(6)), np.empty(0), loads, float(t_grid[-1]))
+    load_rows, load_breaks = load_schedule_table(loads), load_breakpoints(loads, float(t_grid[-1]))
     out_y[0] = y0
     for a in range(0, n - 1, every):
         b = min(a + every, n - 1)
         y = out_y[a].copy()
         tau_held = vector6(f"tau({t_grid[a]:.6g} s)", schedule(t_grid[a], y[:6].copy(), y[6:].copy()))
-        table, _ = scheduled_inputs(constant_table(tau_held), load_breaks, loads)  # Schedule.constant's
+        table = with_load_rows(constant_table(tau_held), load_rows)  # Schedule.constant(tau_held)'s, + rows
         breaks = load_breaks[(load_breaks > t_grid[a]) & (load_breaks < t_grid[b])]
         got, status, piece_y, piece_tau, piece_stats = run_schedule(
             method, y, t_grid[a : b + 1], table, breaks, pvec, rtol, atol, max_steps, None
