@@ -48,6 +48,23 @@ def plane_pose(name: str, position: tuple, wxyz: tuple) -> tuple[tuple, tuple] |
     return (float(x), 0.0, float(z)), _IDENTITY
 
 
+TARGET_LIMITS = ((TARGET_X.min, TARGET_X.max), (0.0, 0.0), (TARGET_Z.min, TARGET_Z.max))  # [m] x, y, z
+
+
+def plane_handle(scene, name: str, scale: float, limits: tuple, **props) -> viser.TransformControlsHandle:
+    """A gizmo that moves only in the motion plane: x and z arrows and the x-z square, no rotation,
+    within ``limits`` (x, y, z ranges [m]; y held at 0), drawn over the arm; ``props`` as viser takes."""
+    return scene.add_transform_controls(
+        name,
+        scale=scale,
+        active_axes=(True, False, True),
+        disable_rotations=True,
+        translation_limits=limits,
+        depth_test=False,
+        **props,
+    )
+
+
 class TargetControl:
     """The target gizmo and the tip's path; ``post(event, command)`` sends a command from a browser."""
 
@@ -57,16 +74,8 @@ class TargetControl:
         self._server = server
         scene = server.scene
         self._dragged_at = -math.inf
-        self.gizmo = scene.add_transform_controls(
-            GIZMO,
-            scale=0.18,
-            active_axes=(True, False, True),
-            disable_rotations=True,
-            translation_limits=((TARGET_X.min, TARGET_X.max), (0.0, 0.0), (TARGET_Z.min, TARGET_Z.max)),
-            depth_test=False,
-            position=(TARGET_X.default, 0.0, TARGET_Z.default),
-            visible=False,
-        )
+        start = (TARGET_X.default, 0.0, TARGET_Z.default)
+        self.gizmo = plane_handle(scene, GIZMO, 0.18, TARGET_LIMITS, position=start, visible=False)
         scene.add_icosphere(f"{GIZMO}/marker", radius=0.012, color=TARGET_COLOR)
         self.gizmo.on_update(self._on_drag)
         firewall.install_pose_filter(server, plane_pose, self._on_refused, lambda name: name == GIZMO)

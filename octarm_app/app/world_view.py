@@ -40,6 +40,7 @@ from ..live.inputs import TARGET_X, TARGET_Z, InvalidCommandError
 from ..live.world import clamp_to_target_range, moved_obstacle, nearest_point, obstacle_position
 from ..live.world_inputs import OBSTACLE_X, OBSTACLE_Z
 from . import firewall
+from .target import TARGET_LIMITS, plane_handle
 
 PREFIX = "/world"
 PULL_GIZMO = f"{PREFIX}/pull"
@@ -128,15 +129,7 @@ class WorldView:
             thickness=3.0,
             thickness_units="screen",
         )
-        self.pull = scene.add_transform_controls(
-            PULL_GIZMO,
-            scale=0.15,
-            active_axes=(True, False, True),
-            disable_rotations=True,
-            translation_limits=((TARGET_X.min, TARGET_X.max), (0.0, 0.0), (TARGET_Z.min, TARGET_Z.max)),
-            depth_test=False,
-            visible=False,
-        )
+        self.pull = plane_handle(scene, PULL_GIZMO, 0.15, TARGET_LIMITS, visible=False)
         scene.add_icosphere(f"{PULL_GIZMO}/marker", radius=0.01, color=PULL_COLOR)
         self.pull.on_update(self._on_pull_drag)
         firewall.install_pose_filter(server, self._pose, self._on_refused, self._owns)
@@ -236,15 +229,7 @@ class WorldView:
         for i, obstacle in enumerate(obstacles):
             name = f"{PREFIX}/obstacle{i}"
             x, z = obstacle_position(obstacle)
-            gizmo = scene.add_transform_controls(
-                name,
-                scale=0.12,
-                active_axes=(True, False, True),
-                disable_rotations=True,
-                translation_limits=_OBSTACLE_LIMITS,
-                depth_test=False,
-                position=(x, 0.0, z),
-            )  # fmt: skip
+            gizmo = plane_handle(scene, name, 0.12, _OBSTACLE_LIMITS, position=(x, 0.0, z))
             if obstacle.kind == "plane":
                 assert obstacle.normal is not None
                 nx, nz = obstacle.normal
