@@ -434,6 +434,24 @@ def _held_rows(held):
         held[j, COL_END] = np.inf
 
 
+@inlined_kernel
+def _loop_start(y, t0, pvec, out_y, out_tau, out_ctrl, stats, last):
+    """A closed loop's sample 0 (y at t0 [s]), its stats zeroed and last = [t0, y]; returns y's
+    `state_status` (not OK: sample 0's torque 0 and controller row NaN, and the loop stops there)."""
+    for j in range(N_STATE):  # a loop, not a slice (kernels/integrators.py, module docstring)
+        out_y[0, j] = y[j]
+    for c in range(stats.shape[0]):
+        stats[c] = 0
+    last[0] = t0
+    for j in range(N_STATE):
+        last[1 + j] = y[j]
+    status = state_status(y, pvec)
+    if status != STATUS_OK:
+        out_tau[0, :] = 0.0
+        out_ctrl[0, :] = np.nan
+    return status
+
+
 METHOD_RK4 = 0
 METHOD_DP54 = 1
 METHOD_IMPLICIT = 2  # Rodas4: its own kernel, `controlled_advance_implicit`
@@ -470,16 +488,8 @@ def controlled_advance(
     piece_stats = np.zeros(3, dtype=np.int64)
     tau = np.empty(N_DOF)
     y = y0.copy()
-    for j in range(N_STATE):  # a loop, not a slice (kernels/integrators.py, module docstring)
-        out_y[0, j] = y[j]
-    stats[0] = stats[1] = stats[2] = 0
-    last[0] = t_grid[0]
-    for j in range(N_STATE):
-        last[1 + j] = y[j]
-    status = state_status(y, pvec)
+    status = _loop_start(y, t_grid[0], pvec, out_y, out_tau, out_ctrl, stats, last)
     if status != STATUS_OK:
-        out_tau[0, :] = 0.0
-        out_ctrl[0, :] = np.nan
         return 1, status
     for n in range(n_out - 1):
         control_torque(t_grid[n], y, pvec, cvec, cstate, tau, out_ctrl[n])
@@ -579,17 +589,8 @@ def controlled_advance_implicit(
     clock[CLOCK_STEP_NEXT] = step_io[0]
     tau = np.empty(N_DOF)
     y_hold = y0.copy()
-    for j in range(N_STATE):
-        out_y[0, j] = y_hold[j]
-    for c in range(4):
-        stats[c] = 0
-    last[0] = t_grid[0]
-    for j in range(N_STATE):
-        last[1 + j] = y_hold[j]
-    status = state_status(y_hold, pvec)
+    status = _loop_start(y_hold, t_grid[0], pvec, out_y, out_tau, out_ctrl, stats, last)
     if status != STATUS_OK:
-        out_tau[0, :] = 0.0
-        out_ctrl[0, :] = np.nan
         return 1, status
     written = n_out
     for n in range(n_out - 1):
