@@ -15,6 +15,7 @@ import pytest
 
 from octarm_app.core.trajectory import Trajectory
 from octarm_app.core.world import Disc, Plane
+from octarm_app.io import trajectory_csv
 from octarm_app.io.downloads import csv_gz_bytes, run_zip_bytes
 from octarm_app.io.presets import load_preset
 from octarm_app.io.run_csv import read_run
@@ -29,7 +30,6 @@ from octarm_app.kernels import layout
 from octarm_app.kernels.layout import SAMPLE_T
 from octarm_app.kernels.world import world_contacts
 from octarm_app.live import engine as eng
-from octarm_app.live import world_export
 from octarm_app.live.world_inputs import PULL_MAX_FORCE
 
 CHANGES = 1200  # parameter changes: more than the engine keeps events of (MAX_EVENTS)
@@ -347,13 +347,13 @@ def test_the_world_columns_are_computed_outside_the_engines_lock(preset, monkeyp
     for _ in range(20):
         e._apply(eng.Step(1.0))
     free = []
-    kernel = world_export.world_outputs
+    kernel = trajectory_csv.world_outputs  # what the download's `world_values` calls
 
     def probed(*args) -> None:
         free.append(_free(e._lock))
         kernel(*args)
 
-    monkeypatch.setattr(world_export, "world_outputs", probed)
+    monkeypatch.setattr(trajectory_csv, "world_outputs", probed)
     export, chunks = e.export()
     assert sum(chunk.shape[0] for chunk in chunks) == export.rows > eng.EXPORT_CHUNK_ROWS
     assert len(free) >= export.rows // eng.EXPORT_CHUNK_ROWS and all(free)

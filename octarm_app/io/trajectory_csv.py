@@ -146,23 +146,26 @@ def trajectory_columns(traj: Trajectory) -> tuple[str, ...]:
     return base + _world_names(traj)
 
 
+def world_values(t: np.ndarray, q: np.ndarray, qd: np.ndarray, params, pvec: np.ndarray) -> np.ndarray:
+    """The `world_columns` of samples (t [s], q, q' (n, 6)) in ``params``' world, integrated with the
+    parameter vector ``pvec``: `kernels.world.world_outputs`, each scheduled force in effect at its time."""
+    loads = params.loads
+    out = np.empty((t.shape[0], 2 * len(loads) + 3 * len(params.obstacles)))
+    world_outputs(np.ascontiguousarray(q), np.ascontiguousarray(qd), pvec, out)
+    table = load_schedule_table(loads)
+    if table.shape[0]:
+        forces = np.empty((t.shape[0], 2 * len(loads)))
+        load_forces_at(np.ascontiguousarray(t), pvec, table, forces)
+        out[:, : forces.shape[1]] = forces
+    return out
+
+
 def _world_block(traj: Trajectory, a: int, b: int) -> np.ndarray | None:
     if traj.world is not None:
         return traj.world[1][a:b] if traj.world[0] else None
-    width = len(world_columns(traj.params))
-    if width == 0:
+    if not world_columns(traj.params):
         return None
-    out = np.empty((b - a, width))
-    q, qd = np.ascontiguousarray(traj.q[a:b]), np.ascontiguousarray(traj.qd[a:b])
-    pvec = traj.params.to_vector()
-    world_outputs(q, qd, pvec, out)
-    loads = traj.params.loads
-    if any(load.schedule is not None for load in loads):  # the force in effect at each sample's time
-        table = load_schedule_table(loads)
-        forces = np.empty((b - a, 2 * len(loads)))
-        load_forces_at(np.ascontiguousarray(traj.t[a:b]), pvec, table, forces)
-        out[:, : forces.shape[1]] = forces
-    return out
+    return world_values(traj.t[a:b], traj.q[a:b], traj.qd[a:b], traj.params, traj.params.to_vector())
 
 
 def trajectory_table(traj: Trajectory) -> np.ndarray:

@@ -25,11 +25,10 @@ import itertools
 
 import numpy as np
 
-from ..core.loads import load_schedule_table
 from ..core.params import ArmParams
-from ..io.trajectory_csv import world_columns_of
+from ..io.trajectory_csv import world_columns_of, world_values
 from ..kernels import layout
-from ..kernels.world import load_forces_at, pull_outputs, world_outputs
+from ..kernels.world import pull_outputs
 from .param_log import ParamLog
 from .world import PullSlots
 
@@ -104,14 +103,8 @@ class WorldHistory:
         q = np.ascontiguousarray(rows[:, layout.SAMPLE_Q])
         n_loads, n_obstacles = len(params.loads), len(params.obstacles)
         if n_loads or n_obstacles:
-            part = np.empty((rows.shape[0], 2 * n_loads + 3 * n_obstacles))
-            world_outputs(q, np.ascontiguousarray(rows[:, layout.SAMPLE_QD]), pvec, part)
+            part = world_values(rows[:, layout.SAMPLE_T], q, rows[:, layout.SAMPLE_QD], params, pvec)
             out[:, : 2 * n_loads] = part[:, : 2 * n_loads]
-            if any(load.schedule is not None for load in params.loads):  # in effect at each row's time
-                forces = np.empty((rows.shape[0], 2 * n_loads))
-                times = np.ascontiguousarray(rows[:, layout.SAMPLE_T])
-                load_forces_at(times, pvec, load_schedule_table(params.loads), forces)
-                out[:, : 2 * n_loads] = forces
             start = 2 * self.loads  # the contact columns follow the most loads any row had
             out[:, start : start + 3 * n_obstacles] = part[:, 2 * n_loads :]
         if self.pull:
