@@ -77,3 +77,43 @@ def test_the_implicit_warm_up_compiles_rodas4_before_an_engine_needs_it():
     before, after, later, implicit_steps = json.loads(done.stdout.strip().splitlines()[-1])
     assert before == 0 and after == 1, (before, after)
     assert later == after and implicit_steps > 0
+
+
+DRAW_CHILD = """
+import json
+import numpy as np
+from numba.core import event
+from octarm_app.core.model import backbone, section_samples
+compiled = []
+class Seen(event.Listener):
+    def on_start(self, ev):
+        compiled.append(ev.data["dispatcher"].py_func.__name__)
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", Seen())
+q = np.array([0.3, 0.25, 0.2, 0.0, -1.5, 0.4])
+points = backbone(q, 96, interpreted=True)
+xyz, heading = section_samples(q, 9, interpreted=True)
+before = list(compiled)
+same = bool(
+    np.array_equal(points, backbone(q, 96))
+    and all(np.array_equal(a, b) for a, b in zip((xyz, heading), section_samples(q, 9)))
+)
+print(json.dumps([before, same, len(compiled)]))
+"""
+
+
+def test_the_first_drawing_of_the_arm_compiles_nothing_and_draws_what_the_kernels_draw():
+    """The page draws the initial pose with the drawing kernels run as plain Python: in a process with
+    an empty Numba cache it compiles (or loads) nothing, and gives the compiled kernels' points to the
+    bit, a straight section (the series branch) and bent ones (the closed forms) included."""
+    with tempfile.TemporaryDirectory(prefix="octarm-numba-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        done = subprocess.run(
+            [sys.executable, "-c", DRAW_CHILD], env=env, capture_output=True, text=True, timeout=600
+        )
+    assert done.returncode == 0, done.stderr
+    before, same, after = json.loads(done.stdout.strip().splitlines()[-1])
+    assert before == [], before
+    assert after > 0  # the compiled path did compile: the listener sees compiles
+    assert same

@@ -45,6 +45,8 @@ class ArmScene:
 
     ``prefix`` names the nodes (``/arm``: the live arm); a ``ghost`` (a loaded
     run) is translucent, without the motion plane, the base and the camera set-up.
+    ``interpreted`` draws pose q with the kernels run as plain Python
+    (`core.model.backbone`): before a first start has compiled them.
     """
 
     def __init__(
@@ -54,6 +56,7 @@ class ArmScene:
         radius: float,
         prefix: str = "/arm",
         ghost: bool = False,
+        interpreted: bool = False,
     ):
         scene = server.scene
         self.prefix = prefix
@@ -63,12 +66,12 @@ class ArmScene:
             self._surroundings(server)
         self.spline = scene.add_spline_catmull_rom(
             f"{prefix}/backbone",
-            backbone(q, BACKBONE_POINTS),
+            backbone(q, BACKBONE_POINTS, interpreted=interpreted),
             segments=SPLINE_SEGMENTS,
             thickness=0.004,
             color=(120, 120, 120) if ghost else (20, 20, 20),
         )
-        xyz, heading = section_samples(q, RINGS_PER_SECTION)
+        xyz, heading = section_samples(q, RINGS_PER_SECTION, interpreted=interpreted)
         radius = max(radius, MIN_DRAWN_RADIUS)
         self.tubes = [
             scene.add_mesh_simple(

@@ -143,9 +143,9 @@ class ArmApp:
         self._failure_seq = snap.failure_seq
         self._notice_seq = snap.notice_seq
         self._last_error_notice = -math.inf
-        # The scene last: it is the one part of the page that runs kernels (the backbone's), so the
-        # folders are there first on a first start, which compiles them.
-        self.scene = ArmScene(server, snap.q, snap.params.radius)
+        # The arm at its initial pose with the drawing kernels run as plain Python (milliseconds): a
+        # first start shows it at once, rather than after compiling them.
+        self.scene = ArmScene(server, snap.q, snap.params.radius, interpreted=True)
         self.scene.on_click(self.controls.guarded(self.world.on_arm_click))
         server.on_client_connect(self._on_connect)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import arm
+from ..kernels._jit import as_python
 from .arguments import check_configuration, vector6
 from .params import ArmParams
 
@@ -311,7 +312,7 @@ def tip_pose(q) -> tuple[float, float, float]:
     return arm.tip_pose_kernel(q)
 
 
-def backbone(q, n: int = 64) -> np.ndarray:
+def backbone(q, n: int = 64, *, interpreted: bool = False) -> np.ndarray:
     """Points along the backbone, base to tip, equally spaced in arc length.
 
     Parameters
@@ -321,6 +322,9 @@ def backbone(q, n: int = 64) -> np.ndarray:
         > 0, and curvatures [1/m].
     n : int, optional
         Number of points, at least 2 (default 64).
+    interpreted : bool, optional
+        Run the kernel as plain Python (`kernels._jit.as_python`): the same
+        points, in milliseconds, with nothing compiled (a first start's page).
 
     Returns
     -------
@@ -337,11 +341,11 @@ def backbone(q, n: int = 64) -> np.ndarray:
     if not isinstance(n, (int, np.integer)) or n < 2:
         raise ValueError(f"n must be an integer >= 2, got {n!r}")
     out = np.empty((int(n), 3))
-    arm.backbone_kernel(q, out)
+    (as_python(arm.backbone_kernel) if interpreted else arm.backbone_kernel)(q, out)
     return out
 
 
-def section_samples(q, n: int = 16) -> tuple[np.ndarray, np.ndarray]:
+def section_samples(q, n: int = 16, *, interpreted: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Points and tangent headings at u = j / (n - 1), j = 0 .. n - 1, of each section.
 
     Parameters
@@ -351,6 +355,8 @@ def section_samples(q, n: int = 16) -> tuple[np.ndarray, np.ndarray]:
         > 0, and curvatures [1/m].
     n : int, optional
         Samples per section, at least 2 (default 16).
+    interpreted : bool, optional
+        As in `backbone`.
 
     Returns
     -------
@@ -370,5 +376,5 @@ def section_samples(q, n: int = 16) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"n must be an integer >= 2, got {n!r}")
     xyz = np.empty((3, int(n), 3))
     heading = np.empty((3, int(n)))
-    arm.section_samples_kernel(q, xyz, heading)
+    (as_python(arm.section_samples_kernel) if interpreted else arm.section_samples_kernel)(q, xyz, heading)
     return xyz, heading

@@ -45,12 +45,37 @@ energy-balance tests). Changing an option here changes results in their last
 bits: compare a run's arrays byte for byte before and after.
 """
 
+import types
+
 from numba import njit
+from numba.core.dispatcher import Dispatcher
 
 # The options are spelled out in both calls: numba's type annotations of njit match keywords only.
-kernel = njit(cache=True, nogil=True)
+# ``no_cfunc_wrapper``: no C-callable wrapper (a first-class function's entry point), which no kernel is
+# used as; each wrapper would be compiled, and again in every kernel that calls it (a first start's time).
+kernel = njit(cache=True, nogil=True, no_cfunc_wrapper=True)
 # A kernel whose body Numba copies into each kernel that calls it, instead of compiling it as a function
 # of its own that LLVM then inlines and optimises again in every caller (a first start's compile time).
-inlined_kernel = njit(cache=True, nogil=True, inline="always")
+inlined_kernel = njit(cache=True, nogil=True, inline="always", no_cfunc_wrapper=True)
 # A kernel whose ``prange`` loops run on Numba's thread pool (`kernels.batch`, the sweeps).
 parallel_kernel = njit(cache=True, nogil=True, parallel=True)
+
+
+def as_python(kernel: Dispatcher) -> types.FunctionType:
+    """``kernel`` as plain Python, calling its callees as plain Python too: it runs at once, with
+    nothing compiled or loaded, but slower (milliseconds for a drawing of the arm: the page's first,
+    before a first start has compiled anything)."""
+    done = _AS_PYTHON.get(kernel)
+    if done is not None:
+        return done
+    func = kernel.py_func
+    namespace = dict(func.__globals__)
+    done = types.FunctionType(func.__code__, namespace, func.__name__, func.__defaults__, func.__closure__)
+    _AS_PYTHON[kernel] = done  # before the callees: a kernel that (indirectly) calls itself
+    for name, value in func.__globals__.items():
+        if isinstance(value, Dispatcher):
+            namespace[name] = as_python(value)
+    return done
+
+
+_AS_PYTHON: dict[Dispatcher, types.FunctionType] = {}

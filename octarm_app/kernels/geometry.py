@@ -39,11 +39,13 @@ SERIES_RE, SERIES_IM = _series_coefficients()
 
 
 @kernel
-def _horner(coeffs, n, x2):
-    acc = coeffs[n, _N_TERMS - 1] * x2
+def _horner(coeffs, x2):
+    # coeffs: one row of SERIES_RE / SERIES_IM (a row, not a row index: an index Numba sees as a
+    # literal would compile a copy of this function per row)
+    acc = coeffs[_N_TERMS - 1] * x2
     for j in range(_N_TERMS - 2, 0, -1):
-        acc = (acc + coeffs[n, j]) * x2
-    return acc + coeffs[n, 0]
+        acc = (acc + coeffs[j]) * x2
+    return acc + coeffs[0]
 
 
 @kernel
@@ -63,12 +65,12 @@ def arc_functions_cs(a, c, s):
     """`arc_functions` with c = cos(a) and s = sin(a) already known."""
     if abs(a) < SERIES_RADIUS:
         a2 = a * a
-        e0r = _horner(SERIES_RE, 0, a2)
-        e0i = a * _horner(SERIES_IM, 0, a2)
-        e1r = _horner(SERIES_RE, 1, a2)
-        e1i = a * _horner(SERIES_IM, 1, a2)
-        e2r = _horner(SERIES_RE, 2, a2)
-        e2i = a * _horner(SERIES_IM, 2, a2)
+        e0r = _horner(SERIES_RE[0], a2)
+        e0i = a * _horner(SERIES_IM[0], a2)
+        e1r = _horner(SERIES_RE[1], a2)
+        e1i = a * _horner(SERIES_IM[1], a2)
+        e2r = _horner(SERIES_RE[2], a2)
+        e2i = a * _horner(SERIES_IM[2], a2)
     else:
         e0r = s / a
         e0i = (1.0 - c) / a

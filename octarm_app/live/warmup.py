@@ -25,7 +25,7 @@ from .integrator_choice import IMPLICIT, IMPLICIT_COMPILING
 from .state import PHYSICS_DT
 
 # Functions a cold `warm_up(controllers=False, diagnostics=False, implicit=False)` compiles (measured).
-EXPECTED_COMPILES = 54
+EXPECTED_COMPILES = 52
 
 if TYPE_CHECKING:
     from .engine import SimEngine
