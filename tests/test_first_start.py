@@ -14,12 +14,25 @@ from octarm_app.live import warmup
 
 CHILD = """
 import json
+from numba.core import event
 from octarm_app.live import warmup
+from octarm_app.live.compile_progress import compiled_with
+package = []
+class Seen(event.Listener):
+    def on_start(self, ev):
+        pass
+    def on_end(self, ev):
+        func = ev.data["dispatcher"].py_func
+        if func.__module__.startswith("octarm_app"):
+            package.append(f"{func.__module__}.{func.__qualname__}")
+event.register("numba:compile", Seen())
 seen = []
 warmup.warm_up(
     progress=lambda f, w: seen.append((f, w)), controllers=False, diagnostics=False, implicit=False
 )
-print(json.dumps(seen))
+roots = compiled_with(warmup.LIVE_ARM_ROOTS)
+expected = sorted(f"{k.py_func.__module__}.{k.py_func.__qualname__}" for k in roots)
+print(json.dumps([seen, sorted(package), expected]))
 """
 
 
@@ -31,7 +44,7 @@ def test_a_cold_warm_up_compiles_the_counted_kernels_and_its_bar_only_moves_forw
             [sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=600
         )
     assert done.returncode == 0, done.stderr
-    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    seen, package, expected = json.loads(done.stdout.strip().splitlines()[-1])
     fractions = [f for f, _ in seen]
     compiled = [w for _, w in seen if ": " in w]
     assert fractions == sorted(fractions), "the bar went back"
@@ -42,6 +55,11 @@ def test_a_cold_warm_up_compiles_the_counted_kernels_and_its_bar_only_moves_forw
     stages = [w.split(":")[0] for w in compiled]
     assert {"drawing", "engine", "integrator"} <= set(stages)
     assert not any(w.startswith(("controllers", "diagnostics")) for w in compiled)
+    # The bar's total is the weight of what compiling the live arm's roots compiles: exactly the
+    # package's kernels compiled here, each once, so the bar neither stalls short of its total nor
+    # passes it (a root missing from LIVE_ARM_ROOTS, or one too many, shows here).
+    assert package == expected
+    assert fractions[-2] == 0.99, "the bar's total was more than what compiled"
 
 
 IMPLICIT_CHILD = """
@@ -117,3 +135,18 @@ def test_the_first_drawing_of_the_arm_compiles_nothing_and_draws_what_the_kernel
     assert before == [], before
     assert after > 0  # the compiled path did compile: the listener sees compiles
     assert same
+
+
+def test_the_bar_weighs_the_kernels_a_compile_builds_and_not_the_inlined_ones():
+    from octarm_app.kernels import arm, integrators
+    from octarm_app.live.compile_progress import _own_bytes, compile_weight, compiled_with
+
+    built = compiled_with([integrators.dp54_advance])
+    assert {integrators.dp54_step, integrators.state_rate, arm.arm_terms} <= built
+    # dp54_begin is copied into its callers (inline="always"): no compile of its own, its bytes in theirs
+    assert integrators.dp54_begin not in built
+    own = len(integrators.dp54_advance.py_func.__code__.co_code)
+    assert _own_bytes(integrators.dp54_advance) > own
+    # a kernel that links the dynamics weighs more than its own code; a leaf weighs its own code
+    assert compile_weight(integrators.dp54_advance) > _own_bytes(integrators.dp54_advance)
+    assert compile_weight(integrators.min_step) == _own_bytes(integrators.min_step)

@@ -3,7 +3,7 @@
 `serve` builds the whole page (every folder, the arm at the preset's initial
 pose) before any kernel of the simulation runs; `StartupPanel` then shows in
 the Run folder what is being compiled, with a bar that moves with the work
-done (`live.warmup.CompileProgress`), while `InputHold` keeps every input
+done (`live.compile_progress.CompileProgress`), while `InputHold` keeps every input
 disabled until the engine is live. After the arm is live, `compile_the_rest`
 compiles the controllers and the readouts' checks in the background, without
 holding the engine back (each says so where it shows until it is ready).

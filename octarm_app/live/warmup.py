@@ -10,7 +10,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba.core import event
 
 from ..core.checks import diagnostics_at
 from ..core.loads import PointForce
@@ -18,14 +17,27 @@ from ..core.model import backbone, section_samples
 from ..core.params import ArmParams
 from ..core.preset import Preset
 from ..core.schedule import Schedule
+from ..kernels import arm, inputs, integrators
 from .commands import SetInputSource, SetTarget, Step
+from .compile_progress import CompileProgress, compiled_with
 from .diagnostics import DIAGNOSTICS_COMPILING
 from .dispatch import CONTROLLERS_COMPILING
 from .integrator_choice import IMPLICIT, IMPLICIT_COMPILING
 from .state import PHYSICS_DT
 
-# Functions a cold `warm_up(controllers=False, diagnostics=False, implicit=False)` compiles (measured).
+# Functions a cold `warm_up(controllers=False, diagnostics=False, implicit=False)` compiles (measured):
+# `compiled_with(LIVE_ARM_ROOTS)` and Numba's own helpers (np.empty's and the like).
 EXPECTED_COMPILES = 52
+# The kernels that warm-up calls from Python (the engine's tick, its outputs, the drawing); the bar's
+# total is what compiling them compiles (`compile_progress`); a test checks it against a cold warm-up.
+LIVE_ARM_ROOTS = (
+    arm.backbone_kernel,
+    arm.section_samples_kernel,
+    arm.trajectory_outputs_kernel,
+    inputs.tau_at,
+    integrators.min_step,
+    integrators.dp54_advance,
+)
 
 if TYPE_CHECKING:
     from .engine import SimEngine
@@ -65,7 +77,7 @@ def warm_up(progress=None, controllers: bool = True, diagnostics: bool = True, i
     if not implicit:
         IMPLICIT_COMPILING.set()
     first_start = not (controllers or diagnostics or implicit)
-    with CompileProgress(progress, EXPECTED_COMPILES if first_start else None) as say:
+    with CompileProgress(progress, compiled_with(LIVE_ARM_ROOTS) if first_start else None) as say:
         say("drawing")
         backbone(np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]), 8)
         section_samples(np.array([0.3, 0.3, 0.3, 0.5, -0.5, 1.0]), 4)
@@ -121,62 +133,6 @@ def warm_up_diagnostics() -> None:
         diagnostics_at(q, np.full(6, 0.1), ArmParams(loads=_WITH_A_FORCE))
     finally:
         DIAGNOSTICS_COMPILING.clear()
-
-
-class CompileProgress:
-    """Reports a warm-up's progress as Numba compiles: ``progress(fraction, what)``.
-
-    The fraction is the number of functions compiled so far over the number a
-    cold warm-up compiles (``expected``, `EXPECTED_COMPILES` for the live arm;
-    None: by stage only), so the bar moves with the work actually done and
-    never reaches 1 before the end; ``what`` names the stage and the function
-    being compiled. A warm start compiles nothing and goes straight to 1.
-    """
-
-    def __init__(self, progress, expected: int | None) -> None:
-        self._progress = progress
-        self._expected = expected
-        self._stage = ""
-        self._done = 0
-        self._listener = None
-
-    def __enter__(self):
-        if self._progress is not None:
-            self._listener = _CompileListener(self._compiled)
-            event.register("numba:compile", self._listener)
-            self._progress(0.0, "starting")
-        return self._say
-
-    def __exit__(self, *exc) -> None:
-        if self._listener is not None:
-            event.unregister("numba:compile", self._listener)
-            if exc[0] is None:
-                self._progress(1.0, "ready")
-
-    def _say(self, stage: str) -> None:
-        self._stage = stage
-        self._report("")
-
-    def _compiled(self, name: str) -> None:
-        self._done += 1
-        self._report(name)
-
-    def _report(self, name: str) -> None:
-        if self._progress is None:
-            return
-        fraction = 0.0 if not self._expected else min(self._done / self._expected, 0.99)
-        self._progress(fraction, f"{self._stage}: {name}" if name else self._stage)
-
-
-class _CompileListener(event.Listener):
-    def __init__(self, compiled) -> None:
-        self._compiled = compiled
-
-    def on_start(self, ev) -> None:
-        pass
-
-    def on_end(self, ev) -> None:
-        self._compiled(ev.data["dispatcher"].py_func.__name__)
 
 
 def _run_a_controller(engine: SimEngine) -> None:
