@@ -15,7 +15,9 @@ from __future__ import annotations
 import contextlib
 
 STARTUP_TIMEOUT = 900.0  # [s]; a cold start compiles every kernel
-STARTUP_TARGET = 3.0  # [s] from process start to "arm live" with a warm cache
+STARTUP_TARGET = 1.5  # [s] from process start to "arm live" with a warm cache
+COLD_TARGET = 8.0  # [s] the same with an empty cache (a first start compiles)
+COLD_CONTROLLERS_TARGET = 15.0  # [s] from process start to the controllers ready, empty cache
 
 
 def default_preset():

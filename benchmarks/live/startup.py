@@ -1,7 +1,9 @@
 """Table 3 of bench_live.py: start-up of ``python -m octarm_app --port 0``.
 
 With an empty and with a filled Numba cache: seconds from starting the process
-to its URL line and to "arm live".
+to its URL line, to "arm live", and to the controllers and the readouts' checks
+ready (they compile after the arm is live). No browser: bench_first_minute.py
+measures the same start with Chromium drawing the page beside it.
 """
 
 from __future__ import annotations
@@ -17,11 +19,12 @@ from pathlib import Path
 
 from common import REPO, child_env, end_process, fmt_time, log, text_table
 
-from . import STARTUP_TARGET, STARTUP_TIMEOUT
+from . import COLD_CONTROLLERS_TARGET, COLD_TARGET, STARTUP_TARGET, STARTUP_TIMEOUT
 
 
 def start_app(cache_dir: str) -> dict:
-    """Start ``python -m octarm_app --port 0``; seconds to the URL line and to "arm live"; then stop it."""
+    """Start ``python -m octarm_app --port 0``; seconds to the URL line, to "arm live" and to the
+    controllers and readouts ready; then stop it."""
     env = child_env(NUMBA_CACHE_DIR=cache_dir)
     started = time.monotonic()
     proc = subprocess.Popen(
@@ -30,6 +33,7 @@ def start_app(cache_dir: str) -> dict:
     )  # fmt: skip
     seen: dict = {"lines": []}
     live = threading.Event()
+    ready = threading.Event()
 
     def read():
         for line in proc.stdout:
@@ -42,11 +46,18 @@ def start_app(cache_dir: str) -> dict:
                 match = re.search(r"kernels ready in ([\d.]+) s", line)
                 seen["kernels"] = float(match.group(1)) if match else math.nan
                 live.set()
+            for what in ("controllers", "readouts"):
+                if f"{what} ready" in line:
+                    seen.setdefault(what, now)
+            if "readouts ready" in line:
+                ready.set()
         live.set()
+        ready.set()
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     live.wait(STARTUP_TIMEOUT)
+    ready.wait(STARTUP_TIMEOUT)
     end_process(proc, grace=30.0, terminate_first=True)
     reader.join(5.0)
     if "live" not in seen:
@@ -63,10 +74,15 @@ def startup_table(warm_runs: int = 2) -> str:
             log(f"  {kind}")
             r = start_app(cache)
             files = sum(1 for p in Path(cache).rglob("*") if p.is_file())
-            target = "arm live <= 3 s" if k else ""
-            ok = "" if not k else ("PASS" if r["live"] <= STARTUP_TARGET else "MISS")
-            rows.append([kind, fmt_time(r["url"]), fmt_time(r["live"]), f"{r['kernels']:.1f} s", str(files),
-                         target, ok])  # fmt: skip
-    headers = ["start", "URL printed", "arm live", "kernels ready (app's line)", "cache files after",
-               "target", "result"]  # fmt: skip
+            if k:
+                target = f"arm live <= {STARTUP_TARGET:g} s"
+                ok = r["live"] <= STARTUP_TARGET
+            else:
+                target = f"arm live <= {COLD_TARGET:g} s, controllers <= {COLD_CONTROLLERS_TARGET:g} s"
+                ok = r["live"] <= COLD_TARGET and r.get("controllers", math.inf) <= COLD_CONTROLLERS_TARGET
+            ready = [fmt_time(r[w]) if w in r else "-" for w in ("controllers", "readouts")]
+            rows.append([kind, fmt_time(r["url"]), fmt_time(r["live"]), *ready, f"{r['kernels']:.1f} s",
+                         str(files), target, "PASS" if ok else "MISS"])  # fmt: skip
+    headers = ["start", "URL printed", "arm live", "controllers ready", "readouts ready",
+               "kernels ready (app's line)", "cache files after", "target", "result"]  # fmt: skip
     return text_table(headers, rows, "3. Start-up of the app, seconds after the process is started")
