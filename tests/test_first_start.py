@@ -12,6 +12,17 @@ import pytest
 
 from octarm_app.live import warmup
 
+
+def _run_cold(child: str):
+    """Run ``child`` in a fresh interpreter with an empty Numba cache; the JSON of its last line."""
+    with tempfile.TemporaryDirectory(prefix="octarm-numba-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        argv = [sys.executable, "-c", child]
+        done = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 CHILD = """
 import json
 from numba.core import event
@@ -38,13 +49,7 @@ print(json.dumps([seen, sorted(package), expected]))
 
 @pytest.mark.slow
 def test_a_cold_warm_up_compiles_the_counted_kernels_and_its_bar_only_moves_forward():
-    with tempfile.TemporaryDirectory(prefix="octarm-numba-") as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        done = subprocess.run(
-            [sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=600
-        )
-    assert done.returncode == 0, done.stderr
-    seen, package, expected = json.loads(done.stdout.strip().splitlines()[-1])
+    seen, package, expected = _run_cold(CHILD)
     fractions = [f for f, _ in seen]
     compiled = [w for _, w in seen if ": " in w]
     assert fractions == sorted(fractions), "the bar went back"
@@ -86,13 +91,7 @@ print(json.dumps([before, after, len(kim.ros_advance.signatures), engine._state.
 def test_the_implicit_warm_up_compiles_rodas4_before_an_engine_needs_it():
     """After the first start's warm-up (DP5(4) only), `warm_up_implicit` compiles Rodas4, so the engine
     thread's first Rodas4 tick compiles nothing (a compile there would stall the arm for seconds)."""
-    with tempfile.TemporaryDirectory(prefix="octarm-numba-") as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        done = subprocess.run(
-            [sys.executable, "-c", IMPLICIT_CHILD], env=env, capture_output=True, text=True, timeout=600
-        )
-    assert done.returncode == 0, done.stderr
-    before, after, later, implicit_steps = json.loads(done.stdout.strip().splitlines()[-1])
+    before, after, later, implicit_steps = _run_cold(IMPLICIT_CHILD)
     assert before == 0 and after == 1, (before, after)
     assert later == after and implicit_steps > 0
 
@@ -125,13 +124,7 @@ def test_the_first_drawing_of_the_arm_compiles_nothing_and_draws_what_the_kernel
     """The page draws the initial pose with the drawing kernels run as plain Python: in a process with
     an empty Numba cache it compiles (or loads) nothing, and gives the compiled kernels' points to the
     bit, a straight section (the series branch) and bent ones (the closed forms) included."""
-    with tempfile.TemporaryDirectory(prefix="octarm-numba-") as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        done = subprocess.run(
-            [sys.executable, "-c", DRAW_CHILD], env=env, capture_output=True, text=True, timeout=600
-        )
-    assert done.returncode == 0, done.stderr
-    before, same, after = json.loads(done.stdout.strip().splitlines()[-1])
+    before, same, after = _run_cold(DRAW_CHILD)
     assert before == [], before
     assert after > 0  # the compiled path did compile: the listener sees compiles
     assert same
