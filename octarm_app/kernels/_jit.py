@@ -46,22 +46,32 @@ bits: compare a run's arrays byte for byte before and after.
 """
 
 import types
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from numba import njit
 from numba.core.dispatcher import Dispatcher
 
-# The options are spelled out in both calls: numba's type annotations of njit match keywords only.
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _jit(**options: Any) -> Callable[[_F], _F]:
+    # Through Any: numba's type annotations of njit do not name ``no_cfunc_wrapper``.
+    jit: Any = njit
+    return jit(cache=True, nogil=True, no_cfunc_wrapper=True, **options)
+
+
 # ``no_cfunc_wrapper``: no C-callable wrapper (a first-class function's entry point), which no kernel is
 # used as; each wrapper would be compiled, and again in every kernel that calls it (a first start's time).
-kernel = njit(cache=True, nogil=True, no_cfunc_wrapper=True)
+kernel = _jit()
 # A kernel whose body Numba copies into each kernel that calls it, instead of compiling it as a function
 # of its own that LLVM then inlines and optimises again in every caller (a first start's compile time).
-inlined_kernel = njit(cache=True, nogil=True, inline="always", no_cfunc_wrapper=True)
+inlined_kernel = _jit(inline="always")
 # A kernel whose ``prange`` loops run on Numba's thread pool (`kernels.batch`, the sweeps).
 parallel_kernel = njit(cache=True, nogil=True, parallel=True)
 
 
-def as_python(kernel: Dispatcher) -> types.FunctionType:
+def as_python(kernel: Any) -> types.FunctionType:  # a Dispatcher; type checkers see the function
     """``kernel`` as plain Python, calling its callees as plain Python too: it runs at once, with
     nothing compiled or loaded, but slower (milliseconds for a drawing of the arm: the page's first,
     before a first start has compiled anything)."""
@@ -78,4 +88,4 @@ def as_python(kernel: Dispatcher) -> types.FunctionType:
     return done
 
 
-_AS_PYTHON: dict[Dispatcher, types.FunctionType] = {}
+_AS_PYTHON: dict[Any, types.FunctionType] = {}

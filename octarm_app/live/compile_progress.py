@@ -12,6 +12,7 @@ kernels (the integrator's, which link the whole dynamics) compile last.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 from numba.core import event
 from numba.core.dispatcher import Dispatcher
@@ -35,7 +36,7 @@ def _own_bytes(kernel: Dispatcher) -> int:
     return size + sum(_own_bytes(c) for c in _callees(kernel) if _is_inlined(c))
 
 
-def compiled_with(roots: Iterable[Dispatcher]) -> set[Dispatcher]:
+def compiled_with(roots: Iterable[Any]) -> set[Dispatcher]:  # Dispatchers; type checkers see functions
     """The kernels that compiling ``roots`` compiles: they and every kernel they call, but the inlined
     ones (Numba copies those into their callers)."""
     seen: set[Dispatcher] = set()
