@@ -1,10 +1,10 @@
 #!/usr/bin/env python
 """Benchmark of the live engine and the browser app: CPU, downloads, start-up, browsers agreeing.
 
-    .venv/bin/python benchmarks/bench_live.py                         # everything, about 2 minutes
+    .venv/bin/python benchmarks/bench_live.py                         # everything, about 8 minutes
     .venv/bin/python benchmarks/bench_live.py --no-startup --no-clients
 
-Four tables, printed as plain text to stdout (progress goes to stderr):
+Five tables, printed as plain text to stdout (progress goes to stderr):
 
 1. CPU of the engine thread per simulated second, at the default preset and at
    the costliest corner of the declared input box, at 1x and 10x, against
@@ -16,6 +16,10 @@ Four tables, printed as plain text to stdout (progress goes to stderr):
    filled Numba cache: time to the URL line and to "arm live".
 4. Five protocol-level browsers (tests/viser_ws.py) edit the same sliders at
    random; time from the last edit until all of them show the engine's values.
+5. Where Chromium is installed, tables 1 and 2 measured in a real browser
+   (bench_first_minute.py's, run from here): start-up to the page drawn, the arm
+   live, the controllers and readouts ready; and the full recording's download
+   from a click in Chromium to the file on disk.
 
 One module of live/ makes each table (live/engine_cpu.py, live/downloads.py,
 live/startup.py, live/clients.py). The process memory comes from psutil (the
@@ -46,6 +50,22 @@ def header(found: dict[str, str], load_start: str, load_end: str, seconds: float
     ])  # fmt: skip
 
 
+def browser_tables(args) -> list[str]:
+    """bench_first_minute.py's start-up and download tables in Chromium, or a line saying why not."""
+    from octarm_app.app.headless import chromium_path
+
+    if chromium_path() is None:
+        return ["5. In a real browser: skipped (no chromium; apt-get install chromium)"]
+    import bench_first_minute as first_minute
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        found = [] if args.no_startup else [first_minute.start_up_table(pw, warm_runs=2)]
+        if not args.no_download:
+            found.append(first_minute.download_table(pw))
+    return [f"5. In a real browser\n{table}" for table in found]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=LIVE_SECONDS, help="wall seconds per live run (10)")
@@ -53,6 +73,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-download", action="store_true", help="skip table 2")
     parser.add_argument("--no-startup", action="store_true", help="skip table 3 (a cold start compiles)")
     parser.add_argument("--no-clients", action="store_true", help="skip table 4")
+    parser.add_argument("--no-browser", action="store_true", help="skip table 5 (Chromium)")
     args = parser.parse_args(argv)
 
     from octarm_app.live import engine as eng
@@ -69,6 +90,8 @@ def main(argv=None) -> int:
         tables.append(startup_table())
     if not args.no_clients:
         tables.append(clients_table())
+    if not args.no_browser:
+        tables.extend(browser_tables(args))
     print(header(found, load_start, load_average(), time.monotonic() - started))
     for table in tables:
         print()

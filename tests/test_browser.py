@@ -61,6 +61,22 @@ def slider(page, label: str):
     return row.locator("[role='slider']").first
 
 
+def push_right(page, handle, presses: int = 20, tries: int = 3) -> None:
+    """Focus slider ``handle`` and press ArrowRight until its value moves, up to ``tries`` times.
+
+    Once in a CI run twenty presses left the value as it was: the focus was lost, most likely to a
+    re-render while the background compiles (controllers, readouts' checks) got ready after the arm
+    went live. page.keyboard skips per-press actionability waits (slow at software-GL frame rates).
+    """
+    start = float(handle.get_attribute("aria-valuenow"))
+    for _ in range(tries):
+        handle.focus()
+        for _ in range(presses):
+            page.keyboard.press("ArrowRight")
+        if float(handle.get_attribute("aria-valuenow")) > start:
+            return
+
+
 def test_sliders_are_labelled(page):
     """Each input and physical parameter has its labelled slider, with units."""
     for label in (
@@ -81,9 +97,7 @@ def test_tau3_slider_moves_the_arm_and_csv_downloads(page, tmp_path):
     before = backbone_points(page)
     s3 = slider(page, "tau_3")
     value0 = float(s3.get_attribute("aria-valuenow"))
-    s3.focus()
-    for _ in range(20):  # page.keyboard skips per-press actionability waits (slow at software-GL fps)
-        page.keyboard.press("ArrowRight")
+    push_right(page, s3)
     assert float(s3.get_attribute("aria-valuenow")) > value0
     page.get_by_role("button", name="Play").click()
     deadline = time.monotonic() + 30
