@@ -71,6 +71,13 @@ inlined_kernel = _jit(inline="always")
 parallel_kernel = njit(cache=True, nogil=True, parallel=True)
 
 
+def callees(kernel: Any) -> dict[str, Dispatcher]:  # a Dispatcher; type checkers see the function
+    """The kernels ``kernel`` calls, by the global names its code uses for them."""
+    func = kernel.py_func
+    found = {name: func.__globals__.get(name) for name in func.__code__.co_names}
+    return {name: value for name, value in found.items() if isinstance(value, Dispatcher)}
+
+
 def as_python(kernel: Any) -> types.FunctionType:  # a Dispatcher; type checkers see the function
     """``kernel`` as plain Python, calling its callees as plain Python too: it runs at once, with
     nothing compiled or loaded, but slower (milliseconds for a drawing of the arm: the page's first,
@@ -82,9 +89,8 @@ def as_python(kernel: Any) -> types.FunctionType:  # a Dispatcher; type checkers
     namespace = dict(func.__globals__)
     done = types.FunctionType(func.__code__, namespace, func.__name__, func.__defaults__, func.__closure__)
     _AS_PYTHON[kernel] = done  # before the callees: a kernel that (indirectly) calls itself
-    for name, value in func.__globals__.items():
-        if isinstance(value, Dispatcher):
-            namespace[name] = as_python(value)
+    for name, callee in callees(kernel).items():
+        namespace[name] = as_python(callee)
     return done
 
 

@@ -17,6 +17,8 @@ from typing import Any
 from numba.core import event
 from numba.core.dispatcher import Dispatcher
 
+from ..kernels._jit import callees
+
 LINKED_SHARE = 0.17  # a linked byte's cost over an own byte's (3.6e-5 / 2.1e-4)
 
 
@@ -25,9 +27,7 @@ def _is_inlined(kernel: Dispatcher) -> bool:
 
 
 def _callees(kernel: Dispatcher) -> list[Dispatcher]:
-    func = kernel.py_func
-    found = (func.__globals__.get(name) for name in func.__code__.co_names)
-    return [value for value in found if isinstance(value, Dispatcher)]
+    return list(callees(kernel).values())
 
 
 def _own_bytes(kernel: Dispatcher) -> int:
