@@ -34,6 +34,7 @@ from pathlib import Path
 from common import (
     REPO,
     Sampler,
+    app_milestone,
     child_env,
     end_process,
     load_average,
@@ -72,17 +73,14 @@ def start_up(pw, cache_dir: str) -> dict[str, float]:
 
     def read() -> None:
         for line in proc.stdout:  # type: ignore[union-attr]
-            now = time.monotonic() - started
-            if "open http://" in line and not url:
-                marks["URL printed"] = now
+            milestone = app_milestone(line)
+            if milestone is None or milestone in marks:
+                continue
+            marks[milestone] = time.monotonic() - started
+            if milestone == "URL printed":
                 url.append(line.split("open ", 1)[1].split()[0])
                 got_url.set()
-            if "arm live" in line:
-                marks["arm live"] = now
-            if "controllers ready" in line:
-                marks["controllers ready"] = now
-            if "readouts ready" in line:
-                marks["readouts ready"] = now
+            if milestone == "readouts ready":
                 done.set()
         got_url.set()
         done.set()

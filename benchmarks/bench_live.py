@@ -16,8 +16,8 @@ Five tables, printed as plain text to stdout (progress goes to stderr):
    filled Numba cache: time to the URL line and to "arm live".
 4. Five protocol-level browsers (tests/viser_ws.py) edit the same sliders at
    random; time from the last edit until all of them show the engine's values.
-5. Where Chromium is installed, tables 1 and 2 measured in a real browser
-   (bench_first_minute.py's, run from here): start-up to the page drawn, the arm
+5. Where Chromium is installed, bench_first_minute.py's two tables, run from
+   here, in a real browser: start-up to the page drawn, the arm
    live, the controllers and readouts ready; and the full recording's download
    from a click in Chromium to the file on disk.
 

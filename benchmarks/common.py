@@ -293,6 +293,20 @@ class Sampler:
         self.samples.append((time.monotonic(), self.fn()))
 
 
+# The start-up milestones, by the line `python -m octarm_app` prints at each (app/server.py).
+APP_MILESTONES = (
+    ("open http://", "URL printed"),
+    ("arm live", "arm live"),
+    ("controllers ready", "controllers ready"),
+    ("readouts ready", "readouts ready"),  # the last: what compiles after the arm is live is ready
+)
+
+
+def app_milestone(line: str) -> str | None:
+    """The start-up milestone a line of the app's output marks (`APP_MILESTONES`), or None."""
+    return next((name for text, name in APP_MILESTONES if text in line), None)
+
+
 def child_env(**extra: str) -> dict[str, str]:
     """The environment of a benchmark's subprocess: unbuffered output, this checkout importable."""
     env = dict(os.environ, PYTHONUNBUFFERED="1", **extra)

@@ -17,7 +17,7 @@ import threading
 import time
 from pathlib import Path
 
-from common import REPO, child_env, end_process, fmt_time, log, text_table
+from common import APP_MILESTONES, REPO, app_milestone, child_env, end_process, fmt_time, log, text_table
 
 from . import COLD_CONTROLLERS_TARGET, COLD_TARGET, STARTUP_TARGET, STARTUP_TIMEOUT
 
@@ -39,17 +39,15 @@ def start_app(cache_dir: str) -> dict:
         for line in proc.stdout:
             now = time.monotonic() - started
             seen["lines"].append(line.rstrip())
-            if "open http://" in line:
-                seen.setdefault("url", now)
-            if "arm live" in line:
-                seen.setdefault("live", now)
+            milestone = app_milestone(line)
+            if milestone is None or milestone in seen:
+                continue
+            seen[milestone] = now
+            if milestone == "arm live":
                 match = re.search(r"kernels ready in ([\d.]+) s", line)
                 seen["kernels"] = float(match.group(1)) if match else math.nan
                 live.set()
-            for what in ("controllers", "readouts"):
-                if f"{what} ready" in line:
-                    seen.setdefault(what, now)
-            if "readouts ready" in line:
+            if milestone == "readouts ready":
                 ready.set()
         live.set()
         ready.set()
@@ -60,9 +58,12 @@ def start_app(cache_dir: str) -> dict:
     ready.wait(STARTUP_TIMEOUT)
     end_process(proc, grace=30.0, terminate_first=True)
     reader.join(5.0)
-    if "live" not in seen:
+    if "arm live" not in seen:
         raise RuntimeError("the app did not go live:\n" + "\n".join(seen["lines"][-20:]))
     return seen
+
+
+MILESTONES = tuple(name for _, name in APP_MILESTONES)
 
 
 def startup_table(warm_runs: int = 2) -> str:
@@ -74,15 +75,15 @@ def startup_table(warm_runs: int = 2) -> str:
             log(f"  {kind}")
             r = start_app(cache)
             files = sum(1 for p in Path(cache).rglob("*") if p.is_file())
+            live, controllers = r["arm live"], r.get("controllers ready", math.inf)
             if k:
                 target = f"arm live <= {STARTUP_TARGET:g} s"
-                ok = r["live"] <= STARTUP_TARGET
+                ok = live <= STARTUP_TARGET
             else:
                 target = f"arm live <= {COLD_TARGET:g} s, controllers <= {COLD_CONTROLLERS_TARGET:g} s"
-                ok = r["live"] <= COLD_TARGET and r.get("controllers", math.inf) <= COLD_CONTROLLERS_TARGET
-            ready = [fmt_time(r[w]) if w in r else "-" for w in ("controllers", "readouts")]
-            rows.append([kind, fmt_time(r["url"]), fmt_time(r["live"]), *ready, f"{r['kernels']:.1f} s",
-                         str(files), target, "PASS" if ok else "MISS"])  # fmt: skip
-    headers = ["start", "URL printed", "arm live", "controllers ready", "readouts ready",
-               "kernels ready (app's line)", "cache files after", "target", "result"]  # fmt: skip
+                ok = live <= COLD_TARGET and controllers <= COLD_CONTROLLERS_TARGET
+            times = [fmt_time(r[name]) if name in r else "-" for name in MILESTONES]
+            rows.append([kind, *times, f"{r['kernels']:.1f} s", str(files), target,
+                         "PASS" if ok else "MISS"])  # fmt: skip
+    headers = ["start", *MILESTONES, "kernels ready (app's line)", "cache files after", "target", "result"]
     return text_table(headers, rows, "3. Start-up of the app, seconds after the process is started")
